@@ -1,0 +1,38 @@
+//! The one error type of `dsas-control`.
+
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ControlError {
+    /// A problem field is out of its domain; `field` is its proto path, e.g. `vehicle.mass_kg`.
+    #[error("{field} {message}")]
+    InvalidField { field: String, message: String },
+
+    /// Theorem 1 has no solution for this design at the requested wind bound.
+    #[error(
+        "design infeasible: solver status {solver_status} at wind bound {wind_bound_n:.3} N; \
+         the largest admissible wind bound is {max_wind_bound_n:.3} N"
+    )]
+    Infeasible {
+        solver_status: String,
+        wind_bound_n: f64,
+        max_wind_bound_n: f64,
+    },
+
+    /// The solver returned a point that does not pass the independent verification.
+    #[error("solution failed verification: {0}")]
+    VerificationFailed(String),
+
+    /// The solver could not be set up or failed numerically.
+    #[error("solver failure: {0}")]
+    Solver(String),
+}
+
+impl ControlError {
+    pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::InvalidField {
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,199 @@
+//! Validation of a [`Problem`]: every field finite, positive where physical, ranges ordered. Errors name
+//! the field by its protobuf path (`vehicle.mass_kg`).
+
+use crate::error::ControlError;
+use crate::params::Problem;
+use crate::weighting::mu;
+
+fn positive(field: &str, x: f64) -> Result<(), ControlError> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(ControlError::invalid(
+            field,
+            format!("must be finite and > 0 (got {x})"),
+        ))
+    }
+}
+
+fn non_negative(field: &str, x: f64) -> Result<(), ControlError> {
+    if x.is_finite() && x >= 0.0 {
+        Ok(())
+    } else {
+        Err(ControlError::invalid(
+            field,
+            format!("must be finite and >= 0 (got {x})"),
+        ))
+    }
+}
+
+fn finite(field: &str, x: f64) -> Result<(), ControlError> {
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(ControlError::invalid(
+            field,
+            format!("must be finite (got {x})"),
+        ))
+    }
+}
+
+/// Largest number of `tau_1` candidates a request may carry (each costs two SDP solves).
+pub const MAX_TAU_1_CANDIDATES: usize = 16;
+
+/// Check every field of `p`.
+pub fn validate(p: &Problem) -> Result<(), ControlError> {
+    let v = &p.vehicle;
+    for (f, x) in [
+        ("vehicle.mass_kg", v.mass_kg),
+        ("vehicle.front_axle_distance_m", v.front_axle_distance_m),
+        ("vehicle.rear_axle_distance_m", v.rear_axle_distance_m),
+        ("vehicle.look_ahead_m", v.look_ahead_m),
+        ("vehicle.tire_contact_length_m", v.tire_contact_length_m),
+        ("vehicle.yaw_inertia_kg_m2", v.yaw_inertia_kg_m2),
+        ("vehicle.steering_inertia_kg_m2", v.steering_inertia_kg_m2),
+        ("vehicle.steering_ratio", v.steering_ratio),
+        (
+            "vehicle.steering_damping_nms_per_rad",
+            v.steering_damping_nms_per_rad,
+        ),
+        (
+            "vehicle.front_cornering_stiffness_n_per_rad",
+            v.front_cornering_stiffness_n_per_rad,
+        ),
+        (
+            "vehicle.rear_cornering_stiffness_n_per_rad",
+            v.rear_cornering_stiffness_n_per_rad,
+        ),
+        ("vehicle.time_to_tangent_s", v.time_to_tangent_s),
+        ("vehicle.preview_time_s", v.preview_time_s),
+    ] {
+        positive(f, x)?;
+    }
+    finite("vehicle.wind_arm_m", v.wind_arm_m)?;
+    non_negative("vehicle.drag_coefficient_x", v.drag_coefficient_x)?;
+    non_negative("vehicle.drag_coefficient_y", v.drag_coefficient_y)?;
+
+    let d = &p.driver;
+    non_negative("driver.k_d1_nm_per_rad", d.k_d1_nm_per_rad)?;
+    non_negative("driver.k_d2_nm_per_rad", d.k_d2_nm_per_rad)?;
+    positive("driver.max_torque_nm", d.max_torque_nm)?;
+    positive("driver.sigma_1", d.sigma_1)?;
+    positive("driver.sigma_2", d.sigma_2)?;
+    positive("driver.sigma_3", d.sigma_3)?;
+
+    let s = &p.design;
+    positive("design.speed_min_mps", s.speed_min_mps)?;
+    positive("design.speed_max_mps", s.speed_max_mps)?;
+    if s.speed_max_mps <= s.speed_min_mps {
+        return Err(ControlError::invalid(
+            "design.speed_max_mps",
+            "must be > design.speed_min_mps",
+        ));
+    }
+    positive("design.mu_lo", s.mu_lo)?;
+    positive("design.mu_hi", s.mu_hi)?;
+    if s.mu_hi <= s.mu_lo {
+        return Err(ControlError::invalid(
+            "design.mu_hi",
+            "must be > design.mu_lo",
+        ));
+    }
+    positive("design.u_max_nm", s.u_max_nm)?;
+    if let Some(w) = s.wind_bound_n {
+        positive("design.wind_bound_n", w)?;
+    }
+    positive("design.disturbance_level", s.disturbance_level)?;
+    let c = &s.constraints;
+    positive("design.constraints.y_front_m", c.y_front_m)?;
+    positive("design.constraints.yaw_rate_rad_s", c.yaw_rate_rad_s)?;
+    positive("design.constraints.heading_error_rad", c.heading_error_rad)?;
+    positive(
+        "design.constraints.steering_rate_rad_s",
+        c.steering_rate_rad_s,
+    )?;
+    if s.tau_1_candidates.is_empty() || s.tau_1_candidates.len() > MAX_TAU_1_CANDIDATES {
+        return Err(ControlError::invalid(
+            "design.tau_1_candidates",
+            format!(
+                "must hold 1 to {MAX_TAU_1_CANDIDATES} values (got {})",
+                s.tau_1_candidates.len()
+            ),
+        ));
+    }
+    for &t in &s.tau_1_candidates {
+        positive("design.tau_1_candidates", t)?;
+    }
+    positive("design.lmi_margin", s.lmi_margin)?;
+    if s.lmi_margin > 1e-2 {
+        return Err(ControlError::invalid(
+            "design.lmi_margin",
+            "must be <= 1e-2",
+        ));
+    }
+    for &x in &s.state_scaling {
+        positive("design.state_scaling", x)?;
+    }
+    let w = &s.weighting;
+    positive("design.weighting.omega_1", w.omega_1)?;
+    finite("design.weighting.omega_2", w.omega_2)?;
+    if w.omega_2 == 0.0 {
+        return Err(ControlError::invalid(
+            "design.weighting.omega_2",
+            "must be non-zero",
+        ));
+    }
+    finite("design.weighting.omega_3", w.omega_3)?;
+    positive("design.weighting.mu_min", w.mu_min)?;
+    // The weighting must stay inside the premise range of mu over theta_d in [0, 1].
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for k in 0..=1000 {
+        let m = mu(w, k as f64 / 1000.0);
+        lo = lo.min(m);
+        hi = hi.max(m);
+    }
+    if lo < s.mu_lo - 1e-12 || hi > s.mu_hi + 1e-12 {
+        return Err(ControlError::invalid(
+            "design.weighting",
+            format!(
+                "mu(theta_d) spans [{lo:.4}, {hi:.4}], outside the premise range [mu_lo, mu_hi]"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_fields_are_named() {
+        assert_eq!(validate(&Problem::default()), Ok(()));
+        let mut p = Problem::default();
+        p.vehicle.mass_kg = -1.0;
+        let e = validate(&p).unwrap_err().to_string();
+        assert!(
+            e.starts_with("vehicle.mass_kg must be finite and > 0"),
+            "{e}"
+        );
+        let mut p = Problem::default();
+        p.design.speed_max_mps = 5.0;
+        assert!(validate(&p)
+            .unwrap_err()
+            .to_string()
+            .starts_with("design.speed_max_mps"));
+        let mut p = Problem::default();
+        p.design.wind_bound_n = Some(f64::NAN);
+        assert!(validate(&p)
+            .unwrap_err()
+            .to_string()
+            .starts_with("design.wind_bound_n"));
+        let mut p = Problem::default();
+        p.design.weighting.mu_min = 0.1;
+        assert!(validate(&p)
+            .unwrap_err()
+            .to_string()
+            .starts_with("design.weighting"));
+    }
+}

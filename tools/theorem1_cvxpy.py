@@ -1,0 +1,612 @@
+#!/usr/bin/env python3
+"""Independent cvxpy + Clarabel implementation of the Theorem 1 LMI synthesis of docs/theorem1.md.
+
+Every matrix is built here from the physical parameters (paper (2)-(3), corrected driver model (4)-(7),
+8-rule T-S polytope, constraints (24), scaled coordinates), so the figures can be compared with the Rust
+implementation in control/ to about 1e-4 relative.
+
+Subcommands (each prints one JSON object on stdout):
+  gamma    --problem F --tau1 T --wind N [--gains]
+  capacity --problem F --tau1 T
+  synth    --problem F
+
+The problem file uses the camelCase keys of control/src/params.rs (`Problem { vehicle, driver, design }`);
+missing keys take the params.rs defaults; a gain-set object with a `problem` key is accepted too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+import cvxpy as cp
+from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL as _CvxpyClarabel
+
+NX = 6
+R_RULES = 8
+F_REF_N = 100.0  # reference wind of the capacity problem (docs/theorem1.md, "Wind capacity")
+
+# ---------------------------------------------------------------------------------------------------------
+# Problem data: defaults of control/src/params.rs, written with the Rust (snake_case) field names.
+# ---------------------------------------------------------------------------------------------------------
+
+DEFAULTS = {
+    "vehicle": {
+        "mass_kg": 1500.0,
+        "front_axle_distance_m": 1.0065,
+        "rear_axle_distance_m": 1.4625,
+        "wind_arm_m": 0.4,
+        "look_ahead_m": 5.0,
+        "tire_contact_length_m": 0.13,
+        "yaw_inertia_kg_m2": 2454.0,
+        "steering_inertia_kg_m2": 0.05,
+        "steering_ratio": 16.0,
+        "steering_damping_nms_per_rad": 15.0,
+        "front_cornering_stiffness_n_per_rad": 94270.0,
+        "rear_cornering_stiffness_n_per_rad": 113272.0,
+        "drag_coefficient_x": 0.35,
+        "drag_coefficient_y": 0.45,
+        "time_to_tangent_s": 0.5,
+        "preview_time_s": 0.8,
+    },
+    "driver": {
+        "k_d1_nm_per_rad": 15.0,
+        "k_d2_nm_per_rad": 1.0,
+        "max_torque_nm": 5.0,
+        "sigma_1": 2.0,
+        "sigma_2": 3.0,
+        "sigma_3": 3.0,
+    },
+    "design": {
+        "speed_min_mps": 9.0,
+        "speed_max_mps": 25.0,
+        "mu_lo": 0.25,
+        "mu_hi": 1.0,
+        "u_max_nm": 15.0,
+        "wind_bound_n": None,
+        "disturbance_level": 1.0,
+        "constraints": {
+            "y_front_m": 1.75,
+            "yaw_rate_rad_s": 0.51,
+            "heading_error_rad": 0.087,
+            "steering_rate_rad_s": 0.1047,
+        },
+        "tau_1_candidates": [0.25, 0.5, 1.0, 2.0],
+        "lmi_margin": 1e-6,
+        "state_scaling": [0.5, 0.51, 0.087, 1.75, 0.02, 0.1047],
+        "weighting": {"omega_1": 0.38, "omega_2": -2.0, "omega_3": 0.5, "mu_min": 0.25},
+    },
+}
+
+
+def camel(snake: str) -> str:
+    """serde `rename_all = "camelCase"`: every `_x` becomes `X`, the first letter stays lower case."""
+    out, up = [], False
+    for ch in snake:
+        if ch == "_":
+            up = True
+        elif up:
+            out.append(ch.upper())
+            up = False
+        else:
+            out.append(ch)
+    return "".join(out)
+
+
+def _merge(defaults: dict, given: dict | None, where: str) -> dict:
+    """Snake-keyed defaults overridden by the camelCase keys of `given` (serde `default` semantics)."""
+    given = {} if given is None else given
+    if not isinstance(given, dict):
+        raise SystemExit(f"{where}: expected an object, got {type(given).__name__}")
+    known = {camel(k): k for k in defaults}
+    for key in given:
+        if key not in known:
+            print(f"warning: unknown key {where}.{key} ignored", file=sys.stderr)
+    out = {}
+    for ck, sk in known.items():
+        dv = defaults[sk]
+        if isinstance(dv, dict):
+            out[sk] = _merge(dv, given.get(ck), f"{where}.{ck}")
+        elif ck in given:
+            out[sk] = given[ck]
+        else:
+            out[sk] = copy.deepcopy(dv)
+    return out
+
+
+def load_problem(path: str) -> dict:
+    with open(path, encoding="utf-8") as fh:
+        raw = json.load(fh)
+    if isinstance(raw, dict) and isinstance(raw.get("problem"), dict):
+        raw = raw["problem"]
+    p = _merge(DEFAULTS, raw, "problem")
+    d = p["design"]
+    if len(d["state_scaling"]) != NX:
+        raise SystemExit("design.stateScaling must have 6 entries")
+    if not d["tau_1_candidates"]:
+        raise SystemExit("design.tau1Candidates is empty")
+    return p
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Model: A_v split in v_x and 1/v_x, vertices, memberships, B, B_w, C, h_k, D.
+# ---------------------------------------------------------------------------------------------------------
+
+
+class Model:
+    def __init__(self, p: dict):
+        v, dr, de = p["vehicle"], p["driver"], p["design"]
+        self.M = v["mass_kg"]
+        self.lf = v["front_axle_distance_m"]
+        self.lr = v["rear_axle_distance_m"]
+        self.lw = v["wind_arm_m"]
+        self.ls = v["look_ahead_m"]
+        self.eta_t = v["tire_contact_length_m"]
+        self.Iz = v["yaw_inertia_kg_m2"]
+        self.Is = v["steering_inertia_kg_m2"]
+        self.Rs = v["steering_ratio"]
+        self.Bs = v["steering_damping_nms_per_rad"]
+        self.Cf = v["front_cornering_stiffness_n_per_rad"]
+        self.Cr = v["rear_cornering_stiffness_n_per_rad"]
+        self.tau_a = v["time_to_tangent_s"]
+        self.Tp = v["preview_time_s"]
+        self.Kd1 = dr["k_d1_nm_per_rad"]
+        self.Kd2 = dr["k_d2_nm_per_rad"]
+        self.vmin, self.vmax = de["speed_min_mps"], de["speed_max_mps"]
+        self.mu_lo, self.mu_hi = de["mu_lo"], de["mu_hi"]
+        self.u_max = de["u_max_nm"]
+        self.rho = de["disturbance_level"]
+        self.eps = de["lmi_margin"]
+        self.d = np.array(de["state_scaling"], dtype=float)
+        c = de["constraints"]
+
+        # column input gain rho_s = 1/(I_s R_s)
+        self.rho_s = 1.0 / (self.Is * self.Rs)
+        e6 = np.zeros((NX, 1))
+        e6[5, 0] = 1.0
+        self.e6 = e6
+        self.Bw = np.array([[1.0 / self.M], [self.lw / self.Iz], [0.0], [0.0], [0.0], [0.0]])
+        self.C = np.zeros((1, NX))
+        self.C[0, 3] = 1.0  # z = y_l
+        h1 = np.zeros(NX)
+        h1[2] = self.lf - self.ls
+        h1[3] = 1.0
+        h1 /= c["y_front_m"]
+        h2 = np.zeros(NX)
+        h2[1] = 1.0 / c["yaw_rate_rad_s"]
+        h3 = np.zeros(NX)
+        h3[2] = 1.0 / c["heading_error_rad"]
+        h4 = np.zeros(NX)
+        h4[5] = 1.0 / c["steering_rate_rad_s"]
+        self.h = [h1.reshape(NX, 1), h2.reshape(NX, 1), h3.reshape(NX, 1), h4.reshape(NX, 1)]
+
+        # vertices, i = 4a + 2b + c
+        vs = (self.vmin, self.vmax)
+        ivs = (1.0 / self.vmax, 1.0 / self.vmin)
+        mus = (self.mu_lo, self.mu_hi)
+        self.A = []
+        self.B = []
+        self.vertex = []
+        for i in range(R_RULES):
+            a, b, cc = (i >> 2) & 1, (i >> 1) & 1, i & 1
+            self.A.append(self.Av_split(vs[a], ivs[b]))
+            self.B.append(mus[cc] * self.rho_s * e6)
+            self.vertex.append({"vx": vs[a], "invVx": ivs[b], "mu": mus[cc]})
+
+    def Av_split(self, vx: float, iv: float) -> np.ndarray:
+        """A_v with the v_x terms evaluated at `vx` and the 1/v_x terms at `iv` (A_0 + vx A_1 + iv A_2)."""
+        M, Iz, Cf, Cr, lf, lr = self.M, self.Iz, self.Cf, self.Cr, self.lf, self.lr
+        a11 = -(Cr + Cf) / M * iv
+        a12 = -vx + (lr * Cr - lf * Cf) / M * iv
+        b1 = Cf / M
+        a21 = (lr * Cr - lf * Cf) / Iz * iv
+        a22 = -(lr**2 * Cr + lf**2 * Cf) / Iz * iv
+        b2 = lf * Cf / Iz
+        k = Cf * self.eta_t / (self.Is * self.Rs**2)
+        ts1 = k * iv
+        ts2 = k * lf * iv
+        ts3 = -k
+        ts4 = -self.Bs / self.Is
+        ta = self.tau_a
+        td1 = self.Kd2 * ta**2 * a21
+        td2 = self.Kd2 * (ta + ta**2 * a22)
+        td3 = self.Kd1 / self.Tp * iv
+        td4 = self.Kd2 * ta**2 * b2
+        rs = self.rho_s
+        return np.array(
+            [
+                [a11, a12, 0.0, 0.0, b1, 0.0],
+                [a21, a22, 0.0, 0.0, b2, 0.0],
+                [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+                [1.0, self.ls, vx, 0.0, 0.0, 0.0],
+                [0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                [ts1 - rs * td1, ts2 - rs * td2, -rs * self.Kd1, -rs * td3, ts3 - rs * td4, ts4],
+            ]
+        )
+
+    def Av(self, vx: float) -> np.ndarray:
+        return self.Av_split(vx, 1.0 / vx)
+
+    def memberships(self, vx: float, mu: float) -> np.ndarray:
+        def f0(z, lo, hi):
+            return (hi - z) / (hi - lo)
+
+        f1 = f0(vx, self.vmin, self.vmax)
+        f2 = f0(1.0 / vx, 1.0 / self.vmax, 1.0 / self.vmin)
+        f3 = f0(mu, self.mu_lo, self.mu_hi)
+        w1, w2, w3 = (f1, 1 - f1), (f2, 1 - f2), (f3, 1 - f3)
+        return np.array([w1[(i >> 2) & 1] * w2[(i >> 1) & 1] * w3[i & 1] for i in range(R_RULES)])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The conic problem in scaled coordinates.
+# ---------------------------------------------------------------------------------------------------------
+
+_LAST_CLARABEL = {}
+_orig_invert = _CvxpyClarabel.invert
+
+
+def _recording_invert(self, solution, inverse_data):
+    # Keep Clarabel's own status (cvxpy maps several of them to one name).
+    _LAST_CLARABEL["status"] = str(solution.status)
+    _LAST_CLARABEL["iterations"] = int(solution.iterations)
+    return _orig_invert(self, solution, inverse_data)
+
+
+_CvxpyClarabel.invert = _recording_invert
+
+
+def _z(r, c):
+    return np.zeros((r, c))
+
+
+def m_block(Ah, Bh, Bwh, Ch, X, V, W, S, X21, X22, X23, X31, X32, X33, t, tau1):
+    """M_ij of docs/theorem1.md (10x10, blocks 6,1,1,1,1); works on cvxpy expressions or numpy arrays."""
+    numeric = isinstance(X, np.ndarray)
+    bm = np.block if numeric else cp.bmat
+    tt = np.array([[float(t)]]) if numeric else t
+    return bm(
+        [
+            [Ah @ X + Bh @ X31 + (tau1 / 2.0) * X, Bh @ X32, Bh @ X33, -(Bh @ S), Bwh],
+            [Ch @ X - X21, -X22, -X23, _z(1, 1), _z(1, 1)],
+            [V - X31, -X32, -X33, _z(1, 1), _z(1, 1)],
+            [W, _z(1, 1), _z(1, 1), -S, _z(1, 1)],
+            [_z(1, NX), _z(1, 1), _z(1, 1), _z(1, 1), -tt / 2.0],
+        ]
+    )
+
+
+SOLVER_OPTS: dict = {}  # extra Clarabel settings (--solver-opt); empty = Clarabel's defaults
+
+
+def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> dict:
+    """mode 'gamma' (wind bound `wind`, minimise gamma) or 'capacity' (f_ref, minimise sigma)."""
+    t0 = time.perf_counter()
+    eps = model.eps
+    D = np.diag(model.d)
+    Di = np.diag(1.0 / model.d)
+    f = wind if mode == "gamma" else F_REF_N
+    Ah = [Di @ A @ D for A in model.A]
+    Bh = [Di @ B for B in model.B]
+    Bwh = Di @ (f * model.Bw)
+    Ch = model.C @ D
+    hh = [D @ h for h in model.h]
+
+    X = cp.Variable((NX, NX), symmetric=True, name="X")
+    S = [cp.Variable((1, 1), name=f"S{j}") for j in range(R_RULES)]
+    X21 = [cp.Variable((1, NX), name=f"X21_{j}") for j in range(R_RULES)]
+    X22 = [cp.Variable((1, 1), name=f"X22_{j}") for j in range(R_RULES)]
+    X23 = [cp.Variable((1, 1), name=f"X23_{j}") for j in range(R_RULES)]
+    X31 = [cp.Variable((1, NX), name=f"X31_{j}") for j in range(R_RULES)]
+    X32 = [cp.Variable((1, 1), name=f"X32_{j}") for j in range(R_RULES)]
+    X33 = [cp.Variable((1, 1), name=f"X33_{j}") for j in range(R_RULES)]
+    V = [cp.Variable((1, NX), name=f"V{i}") for i in range(R_RULES)]
+    W = [cp.Variable((1, NX), name=f"W{i}") for i in range(R_RULES)]
+    t = cp.Variable((1, 1), name="tau2" if mode == "gamma" else "sigma")
+    gamma = cp.Variable((1, 1), name="gamma") if mode == "gamma" else None
+
+    I = np.eye
+    cons = [X - eps * I(NX) >> 0, t >= eps]
+    cons += [S[j] >= eps for j in range(R_RULES)]
+    for i in range(R_RULES):  # (17)
+        e = V[i] - W[i]
+        cons.append(cp.bmat([[X, e.T], [e, np.array([[model.u_max**2]])]]) - eps * I(NX + 1) >> 0)
+    for hk in hh:  # (18)
+        cons.append(cp.bmat([[X, X @ hk], [hk.T @ X, np.ones((1, 1))]]) - eps * I(NX + 1) >> 0)
+    if mode == "gamma":
+        cons.append(gamma >= eps)
+        cons.append(tau1 - model.rho * t >= eps)  # (19)
+        cons.append(cp.bmat([[X, X @ Ch.T], [Ch @ X, gamma]]) - eps * I(NX + 1) >> 0)  # (20)
+
+    psi = {}
+    for i in range(R_RULES):
+        for j in range(R_RULES):
+            Mij = m_block(Ah[i], Bh[i], Bwh, Ch, X, V[i], W[i], S[j], X21[j], X22[j], X23[j],
+                          X31[j], X32[j], X33[j], t, tau1)
+            psi[i, j] = Mij + Mij.T
+    nb = NX + 4
+    for i in range(R_RULES):  # (21)
+        cons.append(-psi[i, i] - eps * I(nb) >> 0)
+        for j in range(R_RULES):
+            if i != j:
+                cons.append(-((2.0 / (R_RULES - 1)) * psi[i, i] + psi[i, j] + psi[j, i]) - eps * I(nb) >> 0)
+
+    obj = cp.Minimize(gamma if mode == "gamma" else t)
+    prob = cp.Problem(obj, cons)
+    build = time.perf_counter() - t0
+    _LAST_CLARABEL.clear()
+    t1 = time.perf_counter()
+    try:
+        prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
+    except cp.error.SolverError as exc:
+        print(f"warning: solver error: {exc}", file=sys.stderr)
+    wall = time.perf_counter() - t1
+    stats = prob.solver_stats
+    solve_s = float(stats.solve_time) if stats is not None and stats.solve_time is not None else wall
+    comp = float(getattr(prob, "compilation_time", 0.0) or 0.0)
+    out = {
+        "status": prob.status if prob.status is not None else "solver_error",
+        "clarabelStatus": _LAST_CLARABEL.get("status"),
+        "iterations": _LAST_CLARABEL.get("iterations"),
+        "tau1": tau1,
+        "setupSeconds": build + comp,
+        "solveSeconds": solve_s,
+        "solveWallSeconds": wall,
+    }
+    if prob.status not in ("optimal", "optimal_inaccurate") or X.value is None:
+        return out
+
+    # Back to original coordinates.
+    cert = {
+        "X": D @ X.value @ D,
+        "V": [V[i].value @ D for i in range(R_RULES)],
+        "W": [W[i].value @ D for i in range(R_RULES)],
+        "X21": [X21[j].value @ D for j in range(R_RULES)],
+        "X31": [X31[j].value @ D for j in range(R_RULES)],
+        "S": [S[j].value for j in range(R_RULES)],
+        "X22": [X22[j].value for j in range(R_RULES)],
+        "X23": [X23[j].value for j in range(R_RULES)],
+        "X32": [X32[j].value for j in range(R_RULES)],
+        "X33": [X33[j].value for j in range(R_RULES)],
+        "t": float(t.value[0, 0]),
+    }
+    if mode == "gamma":
+        cert["gamma"] = float(gamma.value[0, 0])
+    out["_cert"] = cert
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Verification, independent of the solver: original coordinates, congruence by diag(D^-1, I).
+# ---------------------------------------------------------------------------------------------------------
+
+
+def verify(model: Model, tau1: float, mode: str, f: float, cert: dict) -> dict:
+    eps = model.eps
+    Di = np.diag(1.0 / model.d)
+    X = cert["X"]
+    t = cert["t"]
+    margins = []  # (name, signed margin: lambda_min for >=, -lambda_max for <=)
+
+    def ge(name, L, ndx=NX):
+        T = np.eye(L.shape[0])
+        T[:ndx, :ndx] = Di
+        Ls = T @ L @ T
+        Ls = 0.5 * (Ls + Ls.T)
+        margins.append((name, float(np.linalg.eigvalsh(Ls)[0])))
+
+    def le(name, L, ndx=NX):
+        T = np.eye(L.shape[0])
+        T[:ndx, :ndx] = Di
+        Ls = T @ L @ T
+        Ls = 0.5 * (Ls + Ls.T)
+        margins.append((name, float(-np.linalg.eigvalsh(Ls)[-1])))
+
+    ge("X", X)
+    margins.append(("tau2" if mode == "gamma" else "sigma", t))
+    for j in range(R_RULES):
+        margins.append((f"S{j + 1}", float(cert["S"][j][0, 0])))
+    for i in range(R_RULES):
+        e = cert["V"][i] - cert["W"][i]
+        ge(f"(17) i={i + 1}", np.block([[X, e.T], [e, np.array([[model.u_max**2]])]]))
+    for k, hk in enumerate(model.h):
+        ge(f"(18) k={k + 1}", np.block([[X, X @ hk], [hk.T @ X, np.ones((1, 1))]]))
+    if mode == "gamma":
+        g = cert["gamma"]
+        margins.append(("gamma", g))
+        margins.append(("(19)", tau1 - model.rho * t))
+        ge("(20)", np.block([[X, X @ model.C.T], [model.C @ X, np.array([[g]])]]))
+
+    Bw = f * model.Bw
+    psi = {}
+    for i in range(R_RULES):
+        for j in range(R_RULES):
+            Mij = m_block(model.A[i], model.B[i], Bw, model.C, X, cert["V"][i], cert["W"][i], cert["S"][j],
+                          cert["X21"][j], cert["X22"][j], cert["X23"][j], cert["X31"][j], cert["X32"][j],
+                          cert["X33"][j], float(t), tau1)
+            psi[i, j] = Mij + Mij.T
+    for i in range(R_RULES):
+        le(f"(21) ii i={i + 1}", psi[i, i])
+        for j in range(R_RULES):
+            if i != j:
+                le(f"(21) ij i={i + 1} j={j + 1}",
+                   (2.0 / (R_RULES - 1)) * psi[i, i] + psi[i, j] + psi[j, i])
+
+    worst_name, worst = min(margins, key=lambda m: m[1])
+    hxh = max(float((hk.T @ X @ hk)[0, 0]) for hk in model.h)
+    P = np.linalg.inv(X)
+    p_min = float(np.linalg.eigvalsh(0.5 * (P + P.T))[0])
+    K = [cert["V"][i] @ P for i in range(R_RULES)]
+    max_re = -math.inf
+    for vx in np.linspace(model.vmin, model.vmax, 33):
+        Av = model.Av(vx)
+        for mu in np.linspace(model.mu_lo, model.mu_hi, 16):
+            eta = model.memberships(vx, mu)
+            Kx = sum(eta[i] * K[i] for i in range(R_RULES))
+            Acl = Av + mu * model.rho_s * model.e6 @ Kx
+            max_re = max(max_re, float(np.max(np.linalg.eigvals(Acl).real)))
+    ok = worst >= eps / 2 and hxh <= 1.0 and p_min > 0 and max_re < 0
+    return {
+        "verifyWorst": worst,
+        "verifyWorstLmi": worst_name,
+        "verifyThreshold": eps / 2,
+        "maxHXh": hxh,
+        "minEigP": p_min,
+        "maxClosedLoopRealPart": max_re,
+        "verified": bool(ok),
+        "_K": K,
+    }
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Commands
+# ---------------------------------------------------------------------------------------------------------
+
+
+def run_gamma(model: Model, tau1: float, wind: float, gains: bool = False) -> dict:
+    r = solve(model, tau1, "gamma", wind)
+    out = {k: v for k, v in r.items() if not k.startswith("_")}
+    out.update({"gamma": None, "tau2": None, "windBoundN": wind})
+    cert = r.get("_cert")
+    if cert is not None:
+        out["gamma"] = cert["gamma"]
+        out["tau2"] = cert["t"]
+        t0 = time.perf_counter()
+        v = verify(model, tau1, "gamma", wind, cert)
+        out["verifySeconds"] = time.perf_counter() - t0
+        out["lambdaMaxCXC"] = float((model.C @ cert["X"] @ model.C.T)[0, 0])
+        K = v.pop("_K")
+        out.update(v)
+        if gains:
+            out["gains"] = [k.ravel().tolist() for k in K]
+            out["X"] = cert["X"].tolist()
+    return out
+
+
+def run_capacity(model: Model, tau1: float) -> dict:
+    r = solve(model, tau1, "capacity")
+    out = {k: v for k, v in r.items() if not k.startswith("_")}
+    out.update({"sigma": None, "windCapacityN": None, "fRefN": F_REF_N})
+    cert = r.get("_cert")
+    if cert is not None:
+        sigma = cert["t"]
+        out["sigma"] = sigma
+        out["windCapacityN"] = F_REF_N * math.sqrt(tau1 / (model.rho * sigma))
+        t0 = time.perf_counter()
+        v = verify(model, tau1, "capacity", F_REF_N, cert)
+        out["verifySeconds"] = time.perf_counter() - t0
+        v.pop("_K")
+        out.update(v)
+    return out
+
+
+def run_synth(model: Model, p: dict) -> tuple[dict, int]:
+    t0 = time.perf_counter()
+    cands = [float(x) for x in p["design"]["tau_1_candidates"]]
+    solved = 0
+    rows = []
+    for tau1 in cands:
+        c = run_capacity(model, tau1)
+        solved += 1
+        # A capacity that fails verification is not used (docs/theorem1.md, "Verification").
+        cap = c["windCapacityN"] if c.get("verified") else None
+        rows.append({"tau1": tau1, "windCapacityN": cap, "capacityStatus": c["status"],
+                     "capacityClarabelStatus": c["clarabelStatus"], "sigma": c["sigma"],
+                     "unverifiedWindCapacityN": c["windCapacityN"], "capacityVerified": c.get("verified", False),
+                     "capacityVerifyWorst": c.get("verifyWorst"), "capacityVerifyWorstLmi": c.get("verifyWorstLmi"),
+                     "capacitySolveSeconds": c["solveSeconds"]})
+    caps = [r["windCapacityN"] for r in rows if r["windCapacityN"] is not None]
+    f_star = max(caps) if caps else 0.0
+    wb = p["design"]["wind_bound_n"]
+    f = float(wb) if wb is not None else 0.95 * f_star
+    out = {"tau1": None, "gamma": None, "windBoundN": f, "windCapacityN": f_star}
+    code = 0
+    if not caps or f >= f_star:
+        best = max(rows, key=lambda r: r["windCapacityN"] or 0.0)
+        g = run_gamma(model, best["tau1"], f)
+        solved += 1
+        best.update({"gamma": g["gamma"], "gammaStatus": g["status"], "clarabelStatus": g["clarabelStatus"],
+                     "verifyWorst": g.get("verifyWorst"), "verified": g.get("verified", False)})
+        out["error"] = (f"wind bound {f} N is not below the wind capacity {f_star} N; "
+                        f"gamma problem at tau1={best['tau1']}: {g['clarabelStatus']}")
+        code = 1
+    else:
+        for r in rows:
+            if r["windCapacityN"] is not None and r["windCapacityN"] > f:
+                g = run_gamma(model, r["tau1"], f)
+                solved += 1
+                r.update({"gamma": g["gamma"], "tau2": g["tau2"], "gammaStatus": g["status"],
+                          "verifyWorst": g.get("verifyWorst"), "verifyWorstLmi": g.get("verifyWorstLmi"),
+                          "verified": g.get("verified", False), "gammaSolveSeconds": g["solveSeconds"]})
+        ok = [r for r in rows if r.get("verified")]
+        if ok:
+            best = min(ok, key=lambda r: r["gamma"])
+            out["tau1"], out["gamma"] = best["tau1"], best["gamma"]
+        else:
+            out["error"] = "no gamma problem gave a verified solution"
+            code = 1
+    out["wallSeconds"] = time.perf_counter() - t0
+    out["problemsSolved"] = solved
+    out["candidates"] = rows
+    return out, code
+
+
+def solver_settings() -> dict:
+    import clarabel
+
+    s = clarabel.DefaultSettings()
+    keys = ["max_iter", "tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_infeas_abs", "tol_infeas_rel",
+            "tol_ktratio"]
+    for k, v in SOLVER_OPTS.items():
+        setattr(s, k, v)
+    return {"solver": "CLARABEL " + clarabel.__version__, "cvxpy": cp.__version__,
+            "clarabelSettings": {camel(k): getattr(s, k) for k in keys},
+            "clarabelOverrides": {camel(k): v for k, v in SOLVER_OPTS.items()}}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    g = sub.add_parser("gamma", help="gamma synthesis at one tau_1 and wind bound")
+    g.add_argument("--problem", required=True)
+    g.add_argument("--tau1", type=float, required=True)
+    g.add_argument("--wind", type=float, required=True, help="wind bound f, N")
+    g.add_argument("--gains", action="store_true", help="also print K_i and X (original units)")
+    c = sub.add_parser("capacity", help="wind capacity at one tau_1")
+    c.add_argument("--problem", required=True)
+    c.add_argument("--tau1", type=float, required=True)
+    s = sub.add_parser("synth", help="whole tau_1 / wind-bound search")
+    s.add_argument("--problem", required=True)
+    for sp in (g, c, s):
+        sp.add_argument("--solver-opt", action="append", default=[], metavar="KEY=VALUE",
+                        help="diagnostics only: override a Clarabel setting (e.g. tol_feas=1e-10); "
+                             "default: Clarabel's own defaults")
+    a = ap.parse_args(argv)
+    for kv in a.solver_opt:
+        k, _, v = kv.partition("=")
+        SOLVER_OPTS[k] = json.loads(v) if v not in ("True", "False") else v == "True"
+
+    p = load_problem(a.problem)
+    model = Model(p)
+    code = 0
+    if a.cmd == "gamma":
+        out = run_gamma(model, a.tau1, a.wind, a.gains)
+    elif a.cmd == "capacity":
+        out = run_capacity(model, a.tau1)
+    else:
+        out, code = run_synth(model, p)
+    out.update(solver_settings())
+    out["lmiMargin"] = model.eps
+    json.dump(out, sys.stdout)
+    sys.stdout.write("\n")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
