@@ -1,1 +1,29 @@
-fn main() {}
+//! PDC law (8), (15) with saturation, activity (11) and weighting (9): one evaluation.
+//! `cargo bench -p dsas-control --bench pdc`
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use dsas_control::{synthesize, LawInput, PdcLaw, Problem};
+
+fn bench(c: &mut Criterion) {
+    let mut p = Problem::default();
+    p.design.tau_1_candidates = vec![0.5];
+    let law = PdcLaw::from_gain_set(
+        &synthesize(&p).expect("default design with tau_1 = 0.5 is feasible"),
+    );
+    let mut input = LawInput {
+        state: [0.1, 0.01, 0.005, 0.2, 0.002, -0.01],
+        v_x: 15.0,
+        driver_torque: 1.2,
+        driver_state: 0.8,
+    };
+    c.bench_function("pdc_law_evaluate", |b| {
+        b.iter(|| {
+            input.state[3] += 1e-9; // defeat hoisting across iterations
+            black_box(law.evaluate(black_box(&input)))
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

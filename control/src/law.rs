@@ -134,12 +134,8 @@ impl PdcLaw {
         }
         let u_sat = u.clamp(-self.u_max, self.u_max);
         let mut v = 0.0;
-        for i in 0..6 {
-            let mut px = 0.0;
-            for j in 0..6 {
-                px += self.p[i][j] * x[j];
-            }
-            v += x[i] * px;
+        for (xi, p_row) in x.iter().zip(&self.p) {
+            v += xi * p_row.iter().zip(x).map(|(p, xj)| p * xj).sum::<f64>();
         }
         LawOutput {
             assist_torque: m * u_sat,

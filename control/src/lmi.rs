@@ -347,12 +347,15 @@ impl ConicBuilder {
 
 /// Clarabel settings used by dsas: default tolerances, quiet, bounded iterations, the supernodal faer
 /// KKT solver (every LMI block is dense, so the factor fills in; faer's supernodal LDL was 4-6x faster
-/// than the default QDLDL on Theorem 1, BENCHMARKS.md), no chordal decomposition (nothing to decompose).
+/// than the default QDLDL on Theorem 1, BENCHMARKS.md) on one thread, no chordal decomposition (nothing to decompose).
 pub fn default_settings() -> DefaultSettings<f64> {
     DefaultSettingsBuilder::default()
         .verbose(false)
         .chordal_decomposition_enable(false)
         .direct_solve_method("faer".to_string())
+        // One thread per solve: concurrency comes from solving several problems at once (the server's
+        // synthesis pool); two multi-threaded faer solves in one process were seen to stall.
+        .max_threads(1)
         .max_iter(200)
         .build()
         .expect("static Clarabel settings are valid")

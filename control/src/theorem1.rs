@@ -277,6 +277,7 @@ fn build(inst: &Instance) -> (ConicBuilder, Vec<f64>, Layout) {
         .map(|i| (0..R).map(|j| psi(&l, &sc, inst.tau_1, &x, i, j)).collect())
         .collect();
     let k = 2.0 / (R as f64 - 1.0);
+    #[allow(clippy::needless_range_loop)] // Psi_ii, Psi_ij and Psi_ji: both indices are needed
     for i in 0..R {
         cb.psd(psis[i][i].scale(-1.0).add_identity(-eps));
         for j in 0..R {

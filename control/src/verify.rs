@@ -3,7 +3,7 @@
 //! its extreme eigenvalue checked against half the design margin after the congruence `diag(D^-1, I)`; the
 //! ellipsoid `E(P)` inside the polyhedron (16); the frozen closed loop Hurwitz on a dense grid.
 
-use nalgebra::{DMatrix, Matrix6, RowVector6, Vector6};
+use nalgebra::{DMatrix, Matrix6, RowVector6};
 use serde::{Deserialize, Serialize};
 
 use crate::params::{DriverParams, VehicleParams};
@@ -185,7 +185,7 @@ pub fn verify(
         let gamma = cert.gamma.unwrap_or(f64::NAN);
         let xc = &x * dm(&inst.c).transpose();
         v.output_20 = lambda_min(&blockdiag_scale(&sym2(&x, &xc, gamma), d));
-        if !(v.output_20 >= half) {
+        if v.output_20.is_nan() || v.output_20 < half {
             fail.push(format!("(20): lambda_min {:.3e}", v.output_20));
         }
     }
@@ -199,6 +199,7 @@ pub fn verify(
         })
         .collect();
     v.psi_21 = f64::INFINITY;
+    #[allow(clippy::needless_range_loop)] // Psi_ii, Psi_ij and Psi_ji: both indices are needed
     for i in 0..R {
         v.psi_21 = v.psi_21.min(lambda_min(&(-&psis[i][i])));
         for j in (0..R).filter(|&j| j != i) {
@@ -228,13 +229,12 @@ pub fn verify(
             v.grid_points += 1;
         }
     }
-    if !(v.closed_loop_max_real_eigenvalue < 0.0) {
+    if v.closed_loop_max_real_eigenvalue.is_nan() || v.closed_loop_max_real_eigenvalue >= 0.0 {
         fail.push(format!(
             "frozen closed loop not Hurwitz: max Re = {:.3e}",
             v.closed_loop_max_real_eigenvalue
         ));
     }
-    let _: Vector6<f64> = b;
     v.passed = fail.is_empty();
     v.failures = fail;
     v
