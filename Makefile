@@ -25,7 +25,7 @@ $(VENV)/.installed: tools/requirements.txt
 	touch $@
 
 demo: deps
-	cargo run --release -q -p dsas-client --bin dsas -- demo
+	cargo run --release -q -p dsas-client --bin dsas -- run paper --local --out dsas-out
 
 test: deps
 	cargo build --workspace --all-targets

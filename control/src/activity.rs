@@ -9,7 +9,18 @@ use crate::params::DriverParams;
 pub fn theta_d(p: &DriverParams, driver_torque_nm: f64, driver_state: f64) -> f64 {
     let t_dn = (driver_torque_nm / p.max_torque_nm).abs();
     let ds = driver_state.clamp(0.0, 1.0);
-    1.0 - (-(p.sigma_1 * t_dn).powf(p.sigma_2) * ds.powf(p.sigma_3)).exp()
+    1.0 - (-pow(p.sigma_1 * t_dn, p.sigma_2) * pow(ds, p.sigma_3)).exp()
+}
+
+/// `x^e`, through `powi` when `e` is a small whole number (the paper's exponents are: 3, 3 and -4), which
+/// is exact and several times faster than `powf` on the Step hot path.
+#[inline]
+pub(crate) fn pow(x: f64, e: f64) -> f64 {
+    if e.fract() == 0.0 && e.abs() <= 32.0 {
+        x.powi(e as i32)
+    } else {
+        x.powf(e)
+    }
 }
 
 #[cfg(test)]
@@ -25,6 +36,13 @@ mod tests {
         assert!((theta_d(&p, 2.5, 1.0) - (1.0 - (-1.0f64).exp())).abs() < 1e-15);
         // DS = 0.5: 1 * 0.125 -> 1 - e^-0.125
         assert!((theta_d(&p, -2.5, 0.5) - (1.0 - (-0.125f64).exp())).abs() < 1e-15);
+    }
+
+    #[test]
+    fn whole_and_fractional_exponents_agree_with_powf() {
+        for (x, e) in [(0.7, 3.0), (1.3, -4.0), (0.0, 3.0), (2.0, 2.5), (0.4, 0.0)] {
+            assert!((pow(x, e) - f64::powf(x, e)).abs() <= 1e-15 * f64::powf(x, e).abs().max(1.0));
+        }
     }
 
     #[test]

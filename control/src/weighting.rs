@@ -1,5 +1,6 @@
 //! Authority weighting `mu(theta_d)`, eq. (9): a generalised bell.
 
+use crate::activity::pow;
 use crate::params::WeightingParams;
 
 /// `mu = 1 / (1 + |(theta_d - omega_3)/omega_1|^(2 omega_2)) + mu_min`, eq. (9).
@@ -10,10 +11,10 @@ use crate::params::WeightingParams;
 pub fn mu(p: &WeightingParams, theta_d: f64) -> f64 {
     let z = ((theta_d - p.omega_3) / p.omega_1).abs();
     let bell = if p.omega_2 < 0.0 {
-        let t = z.powf(-2.0 * p.omega_2);
+        let t = pow(z, -2.0 * p.omega_2);
         t / (t + 1.0)
     } else {
-        1.0 / (1.0 + z.powf(2.0 * p.omega_2))
+        1.0 / (1.0 + pow(z, 2.0 * p.omega_2))
     };
     bell + p.mu_min
 }
