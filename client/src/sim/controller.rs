@@ -1,0 +1,60 @@
+//! Where the assistance torque comes from. The simulator owns the clock and calls the controller once per
+//! step with the sequence number and time; a local controller evaluates the PDC law in-process, a remote one
+//! (to come with the `dsas.v1` proto) sends the same sample over the server's `Step` stream. The local law
+//! is exactly what the server's `Step` computes, so a local run is the reference for a remote one.
+
+use dsas_control::{GainSet, LawInput, LawOutput, PdcLaw};
+
+/// The control source is unavailable for this sample (e.g. the server went away). The simulator then
+/// applies `T_c = 0` (driver only) and records the outage.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unavailable(pub String);
+
+pub trait Controller {
+    /// `local` or the server address, for reports.
+    fn describe(&self) -> String;
+    /// The law's output for sample `seq` at time `t`.
+    fn step(&mut self, seq: u64, t: f64, input: &LawInput) -> Result<LawOutput, Unavailable>;
+}
+
+/// The PDC law of one gain set, evaluated in-process.
+#[derive(Debug, Clone)]
+pub struct LocalController {
+    law: PdcLaw,
+}
+
+impl LocalController {
+    pub fn new(g: &GainSet) -> Self {
+        Self {
+            law: PdcLaw::from_gain_set(g),
+        }
+    }
+}
+
+impl Controller for LocalController {
+    fn describe(&self) -> String {
+        "local".into()
+    }
+
+    #[inline]
+    fn step(&mut self, _seq: u64, _t: f64, input: &LawInput) -> Result<LawOutput, Unavailable> {
+        Ok(self.law.evaluate(input))
+    }
+}
+
+/// No assistance at all (the driver alone), for comparisons.
+#[derive(Debug, Clone, Default)]
+pub struct NoAssistance;
+
+impl Controller for NoAssistance {
+    fn describe(&self) -> String {
+        "none".into()
+    }
+
+    fn step(&mut self, _seq: u64, _t: f64, _input: &LawInput) -> Result<LawOutput, Unavailable> {
+        Ok(LawOutput {
+            in_invariant_set: true,
+            ..Default::default()
+        })
+    }
+}

@@ -1,0 +1,283 @@
+//! The fixed-step simulation loop.
+//!
+//! Per step `k` (time `t = k dt`): measure the lane state from the pose and the road; the driver's torque
+//! for this step is its current output; the controller gets `(x, v_x, T_d, DS)` and returns `T_c`; the
+//! speed regulator sets the drive force; the sample is recorded; the plant advances one RK4 step with
+//! `T_c + T_d`, the wind and the drive force held (zero-order hold, as a sampled controller applies them);
+//! the driver's filters advance with what it saw. Everything is plain `f64` arithmetic in a fixed order:
+//! the same configuration gives the same trace bit for bit.
+
+use dsas_control::driver::DriverModel;
+use dsas_control::params::{DriverParams, VehicleParams};
+use dsas_control::LawInput;
+use nalgebra::Vector6;
+use serde::Serialize;
+
+use super::controller::Controller;
+use super::driver::{HumanDriver, HumanDriverParams, Perception};
+use super::profile::Profile;
+use super::road::Road;
+use super::speed::{SpeedProfile, SpeedRegulator};
+use super::vehicle::{measure, q, LaneMeasurement, Plant, PlantExtras, PlantInput, PlantState};
+
+/// Integration step of every scenario unless overridden: 1 ms (1 kHz, the rate of the control loop).
+pub const DEFAULT_DT_S: f64 = 1e-3;
+
+/// Who holds the wheel.
+#[derive(Debug, Clone, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "type")]
+pub enum DriverKind {
+    /// The two-point visual driver with a neuromuscular stage ([`HumanDriver`]).
+    Human(HumanDriverParams),
+    /// The linear driver (6) the synthesis assumed, `T_d = -(K_d1 theta_near + K_d2 theta_far)` on the
+    /// measured lane state: the closed loop Theorem 1 certifies.
+    Linear(DriverParams),
+}
+
+/// Everything a run is a function of (with the road and the controller).
+#[derive(Debug, Clone, Serialize)]
+#[serde(rename_all = "camelCase")]
+pub struct SimConfig {
+    pub dt_s: f64,
+    pub duration_s: f64,
+    pub vehicle: VehicleParams,
+    pub plant: PlantExtras,
+    pub driver: DriverKind,
+    /// 0 hands off, 1 ordinary, > 1 highly involved.
+    pub engagement: Profile,
+    /// The driver's own lateral target relative to the reference line, m (> 0 left).
+    pub target_offset: Profile,
+    /// Driver-monitoring output `DS(t)` in `[0, 1]`.
+    pub driver_state: Profile,
+    /// Lateral wind force, N.
+    pub wind_n: Profile,
+    pub speed: SpeedProfile,
+    /// Initial station, lateral offset, heading error and speed.
+    pub start_s: f64,
+    pub start_offset_m: f64,
+    pub start_heading_rad: f64,
+    pub start_speed_mps: f64,
+}
+
+/// One step of the trace: every signal of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Sample {
+    pub t: f64,
+    pub s: f64,
+    pub x: f64,
+    pub y: f64,
+    pub heading: f64,
+    /// Lateral offset of the centre of gravity from the reference line, m.
+    pub offset: f64,
+    pub v_x: f64,
+    pub v_ref: f64,
+    pub v_y: f64,
+    pub r: f64,
+    pub psi_l: f64,
+    pub y_l: f64,
+    /// `y_l + (l_f - l_s) psi_l`, the constrained lateral offset of (24).
+    pub y_front: f64,
+    pub delta: f64,
+    pub delta_dot: f64,
+    pub road_curvature: f64,
+    pub wind_n: f64,
+    pub driver_state: f64,
+    pub engagement: f64,
+    pub target_offset: f64,
+    pub theta_near: f64,
+    pub theta_far: f64,
+    pub driver_torque: f64,
+    pub assist_torque: f64,
+    pub u: f64,
+    pub u_sat: f64,
+    pub saturated: bool,
+    pub mu: f64,
+    pub theta_d: f64,
+    pub lyapunov: f64,
+    pub in_invariant_set: bool,
+    pub controller_ok: bool,
+    pub fault: &'static str,
+    pub slip_front: f64,
+    pub slip_rear: f64,
+    pub force_front: f64,
+    pub force_rear: f64,
+    pub aligning_torque: f64,
+    pub lateral_accel: f64,
+}
+
+/// Run-level facts that are not per sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+#[serde(rename_all = "camelCase")]
+pub struct RunStats {
+    pub steps: u64,
+    pub controller: String,
+    /// Steps with no controller output (T_c = 0 applied) and the first reason.
+    pub outage_steps: u64,
+    pub first_outage: Option<String>,
+    /// Steps on which the law's safety stage zeroed the assistance.
+    pub fault_steps: u64,
+    pub wall_seconds: f64,
+}
+
+/// Bearing (rad, > 0 left of the heading) of the point `offset` left of the reference line at station `s`,
+/// seen from the vehicle `m`.
+#[inline]
+fn bearing(road: &Road, s: f64, offset: f64, m: &LaneMeasurement, hint: &mut usize) -> f64 {
+    let p = road.point(s, hint);
+    let (qx, qy) = (p.x - offset * p.ty, p.y + offset * p.tx);
+    let (dx, dy) = (qx - m.px, qy - m.py);
+    (m.hx * dy - m.hy * dx).atan2(m.hx * dx + m.hy * dy)
+}
+
+enum Driver {
+    Human(HumanDriver),
+    Linear(DriverModel),
+}
+
+/// Run `cfg` on `road` with `controller`, handing every sample to `observe`.
+pub fn run(
+    cfg: &SimConfig,
+    road: &Road,
+    controller: &mut dyn Controller,
+    mut observe: impl FnMut(&Sample),
+) -> RunStats {
+    let t0 = std::time::Instant::now();
+    let vp = &cfg.vehicle;
+    let plant = Plant::new(vp, &cfg.plant);
+    let dt = cfg.dt_s;
+    let steps = (cfg.duration_s / dt).round() as u64;
+    let mut driver = match &cfg.driver {
+        DriverKind::Human(p) => Driver::Human(HumanDriver::new(p, vp.steering_ratio, dt)),
+        DriverKind::Linear(d) => Driver::Linear(DriverModel::new(vp, d)),
+    };
+    let (near_t, far_t) = match &cfg.driver {
+        DriverKind::Human(p) => (p.near_preview_s, p.far_preview_s),
+        DriverKind::Linear(_) => (vp.preview_time_s, 2.0),
+    };
+    let mut regulator = SpeedRegulator::default();
+    let mut x: PlantState = [
+        cfg.start_s,
+        cfg.start_offset_m,
+        cfg.start_heading_rad,
+        cfg.start_speed_mps,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ];
+    let (mut hint, mut la_hint, mut k_hint, mut near_hint, mut far_hint, mut int_hint) =
+        (0usize, 0usize, 0usize, 0usize, 0usize, 0usize);
+    let mut stats = RunStats {
+        controller: controller.describe(),
+        ..Default::default()
+    };
+    let y_front_arm = vp.front_axle_distance_m - vp.look_ahead_m;
+    let mut la_guess: Option<f64> = None;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let m = measure(road, vp, &x, &mut hint, &mut la_hint, la_guess);
+        la_guess = Some(m.s_look_ahead + dt * x[q::VX]);
+        let v_x = x[q::VX];
+        let s = x[q::S];
+        let o_near = cfg.target_offset.at(t + near_t);
+        let o_far = cfg.target_offset.at(t + far_t);
+        let th_near = bearing(road, s + v_x * near_t, o_near, &m, &mut near_hint);
+        let th_far = bearing(road, s + v_x * far_t, o_far, &m, &mut far_hint);
+        let engagement = cfg.engagement.at(t);
+        let t_d = match &driver {
+            Driver::Human(h) => h.torque(),
+            Driver::Linear(l) => engagement * l.torque(&Vector6::from(m.x), v_x),
+        };
+        let ds = cfg.driver_state.at(t);
+        let input = LawInput {
+            state: m.x,
+            v_x,
+            driver_torque: t_d,
+            driver_state: ds,
+        };
+        let (law, ok) = match controller.step(k, t, &input) {
+            Ok(o) => (o, true),
+            Err(e) => {
+                stats.outage_steps += 1;
+                if stats.first_outage.is_none() {
+                    stats.first_outage = Some(format!("t = {t:.3} s: {}", e.0));
+                }
+                (Default::default(), false)
+            }
+        };
+        if law.fault.is_some() {
+            stats.fault_steps += 1;
+        }
+        let t_c = if ok { law.assist_torque } else { 0.0 };
+        let wind = cfg.wind_n.at(t);
+        let v_ref = cfg.speed.at(t, s);
+        let drag = 0.5
+            * cfg.plant.air_density
+            * vp.drag_coefficient_x
+            * cfg.plant.frontal_area_m2
+            * v_x
+            * v_x;
+        let drive = regulator.force(v_ref, v_x, vp.mass_kg, drag, dt);
+        let u = PlantInput {
+            column_torque: t_c + t_d,
+            wind_force: wind,
+            drive_force: drive,
+        };
+        let (next, f) = plant.rk4_step(&x, &u, road, &mut int_hint, dt);
+        observe(&Sample {
+            t,
+            s,
+            x: m.px,
+            y: m.py,
+            heading: m.heading,
+            offset: x[q::E],
+            v_x,
+            v_ref,
+            v_y: x[q::VY],
+            r: x[q::R],
+            psi_l: m.x[2],
+            y_l: m.x[3],
+            y_front: m.x[3] + y_front_arm * m.x[2],
+            delta: x[q::DELTA],
+            delta_dot: x[q::DDELTA],
+            road_curvature: road.curvature(s, &mut k_hint),
+            wind_n: wind,
+            driver_state: ds,
+            engagement,
+            target_offset: cfg.target_offset.at(t),
+            theta_near: th_near,
+            theta_far: th_far,
+            driver_torque: t_d,
+            assist_torque: t_c,
+            u: law.u,
+            u_sat: law.u_sat,
+            saturated: law.saturated,
+            mu: law.mu,
+            theta_d: law.theta_d,
+            lyapunov: law.lyapunov,
+            in_invariant_set: law.in_invariant_set,
+            controller_ok: ok,
+            fault: law.fault.map(|f| f.as_str()).unwrap_or(""),
+            slip_front: f.slip_front,
+            slip_rear: f.slip_rear,
+            force_front: f.force_front,
+            force_rear: f.force_rear,
+            aligning_torque: f.aligning_torque,
+            lateral_accel: f.lateral_accel,
+        });
+        x = next;
+        if let Driver::Human(h) = &mut driver {
+            h.update(
+                &Perception {
+                    theta_near: th_near,
+                    theta_far: th_far,
+                    road_wheel_angle: m.x[4],
+                },
+                engagement,
+            );
+        }
+    }
+    stats.steps = steps;
+    stats.wall_seconds = t0.elapsed().as_secs_f64();
+    stats
+}

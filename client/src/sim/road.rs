@@ -1,0 +1,635 @@
+//! Road reference lines: built-in (straights, arcs, clothoids), CSV (`s, x, y, curvature, heading` or
+//! `s, curvature`) and the plan view of an OpenDRIVE `.xodr` file (line, arc, spiral).
+//!
+//! A road is a table of samples `(s, x, y, heading, curvature)` (heading unwrapped, curvature > 0 a left
+//! turn). Between samples the position is a cubic Hermite curve through the sample positions with the
+//! sample headings as tangents, the heading is linear in `s`, and the geometric curvature used by the
+//! vehicle's road-relative (Frenet) kinematics is the slope of that heading, `(h_{i+1} - h_i) / ds`, so the
+//! kinematics and the geometry agree exactly. Beyond either end the road continues straight.
+
+use std::fmt;
+use std::path::Path;
+
+use serde::Serialize;
+
+/// One piece of a built-in road.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "camelCase", tag = "type")]
+pub enum Segment {
+    Straight {
+        length: f64,
+    },
+    Arc {
+        length: f64,
+        curvature: f64,
+    },
+    /// Curvature linear in `s` from `curvature_start` to `curvature_end` (an Euler spiral).
+    Clothoid {
+        length: f64,
+        curvature_start: f64,
+        curvature_end: f64,
+    },
+}
+
+impl Segment {
+    pub fn length(&self) -> f64 {
+        match *self {
+            Segment::Straight { length }
+            | Segment::Arc { length, .. }
+            | Segment::Clothoid { length, .. } => length,
+        }
+    }
+
+    /// Curvature at `sigma` metres into the segment.
+    fn curvature(&self, sigma: f64) -> f64 {
+        match *self {
+            Segment::Straight { .. } => 0.0,
+            Segment::Arc { curvature, .. } => curvature,
+            Segment::Clothoid {
+                length,
+                curvature_start,
+                curvature_end,
+            } => curvature_start + (curvature_end - curvature_start) * sigma / length,
+        }
+    }
+}
+
+/// The road and vehicle pose at one station.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadPoint {
+    pub x: f64,
+    pub y: f64,
+    /// Unit tangent.
+    pub tx: f64,
+    pub ty: f64,
+    /// Heading (rad, unwrapped).
+    pub heading: f64,
+}
+
+#[derive(Debug)]
+pub struct RoadError(pub String);
+
+impl fmt::Display for RoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for RoadError {}
+
+fn err(msg: impl Into<String>) -> RoadError {
+    RoadError(msg.into())
+}
+
+/// A sampled reference line.
+#[derive(Debug, Clone)]
+pub struct Road {
+    name: String,
+    s: Vec<f64>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    h: Vec<f64>,
+    tx: Vec<f64>,
+    ty: Vec<f64>,
+    /// Curvature as given (file) or exact (built-in, OpenDRIVE); for reports and speed profiles.
+    k: Vec<f64>,
+    /// `(h_{i+1} - h_i) / (s_{i+1} - s_i)`, the curvature of the interpolated heading on `[s_i, s_{i+1})`.
+    k_geo: Vec<f64>,
+}
+
+/// Default sample spacing of built-in and OpenDRIVE roads, m.
+pub const SAMPLE_SPACING_M: f64 = 0.5;
+
+impl Road {
+    /// Build from samples. `heading` is unwrapped here; `s` must be strictly increasing.
+    pub fn from_samples(
+        name: impl Into<String>,
+        s: Vec<f64>,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        heading: Vec<f64>,
+        curvature: Vec<f64>,
+    ) -> Result<Self, RoadError> {
+        let n = s.len();
+        if n < 2 {
+            return Err(err("a road needs at least two samples"));
+        }
+        if [x.len(), y.len(), heading.len(), curvature.len()] != [n; 4] {
+            return Err(err("road columns have different lengths"));
+        }
+        if s.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(err("road stations s must be strictly increasing"));
+        }
+        let all = s
+            .iter()
+            .chain(&x)
+            .chain(&y)
+            .chain(&heading)
+            .chain(&curvature);
+        if all.clone().any(|v| !v.is_finite()) {
+            return Err(err("road samples must be finite numbers"));
+        }
+        let mut h = heading;
+        for i in 1..n {
+            let tau = std::f64::consts::TAU;
+            let d = h[i] - h[i - 1];
+            h[i] -= tau * (d / tau).round();
+        }
+        let k_geo = (0..n)
+            .map(|i| {
+                if i + 1 < n {
+                    (h[i + 1] - h[i]) / (s[i + 1] - s[i])
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        Ok(Self {
+            name: name.into(),
+            tx: h.iter().map(|a| a.cos()).collect(),
+            ty: h.iter().map(|a| a.sin()).collect(),
+            s,
+            x,
+            y,
+            h,
+            k: curvature,
+            k_geo,
+        })
+    }
+
+    /// Integrate a chain of segments from the pose `(x0, y0, heading0)`, sampled every `ds` metres.
+    pub fn from_segments(
+        name: impl Into<String>,
+        start: (f64, f64, f64),
+        segments: &[Segment],
+        ds: f64,
+    ) -> Result<Self, RoadError> {
+        if segments.is_empty() {
+            return Err(err("a road needs at least one segment"));
+        }
+        if let Some(bad) = segments
+            .iter()
+            .find(|g| g.length().is_nan() || g.length() <= 0.0)
+        {
+            return Err(err(format!("segment length must be positive: {bad:?}")));
+        }
+        if ds.is_nan() || ds <= 0.0 {
+            return Err(err("sample spacing must be positive"));
+        }
+        // Segment boundaries in s.
+        let mut bounds = vec![0.0];
+        for g in segments {
+            bounds.push(bounds.last().unwrap() + g.length());
+        }
+        let total = *bounds.last().unwrap();
+        let kappa = |s: f64| -> f64 {
+            let i = match bounds.iter().rposition(|&b| b <= s) {
+                Some(i) if i < segments.len() => i,
+                Some(_) => segments.len() - 1,
+                None => 0,
+            };
+            segments[i].curvature(s - bounds[i])
+        };
+        // Stations: a uniform grid plus the segment boundaries, so each interval has one smooth curvature.
+        let mut st: Vec<f64> = (0..)
+            .map(|i| i as f64 * ds)
+            .take_while(|&s| s < total - 1e-9)
+            .collect();
+        st.extend_from_slice(&bounds[1..]);
+        st.sort_by(|a, b| a.total_cmp(b));
+        st.dedup_by(|a, b| (*a - *b).abs() < 1e-6 * ds);
+
+        let (mut x, mut y, mut h) = start;
+        let mut xs = vec![x];
+        let mut ys = vec![y];
+        let mut hs = vec![h];
+        let mut ks = vec![kappa(0.0)];
+        for w in st.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            // Curvature is linear on [a, b]: heading exact, position by Simpson's rule on 8 panels.
+            let (ka, kb) = (kappa_right(&kappa, a, b), kappa_left(&kappa, a, b));
+            let len = b - a;
+            let head = |sig: f64| h + ka * sig + (kb - ka) * sig * sig / (2.0 * len);
+            let n = 8;
+            let hstep = len / n as f64;
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for j in 0..=n {
+                let wgt = if j == 0 || j == n {
+                    1.0
+                } else if j % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                let hh = head(j as f64 * hstep);
+                sx += wgt * hh.cos();
+                sy += wgt * hh.sin();
+            }
+            x += sx * hstep / 3.0;
+            y += sy * hstep / 3.0;
+            h = head(len);
+            xs.push(x);
+            ys.push(y);
+            hs.push(h);
+            ks.push(kappa(b.min(total - 1e-12)));
+        }
+        Self::from_samples(name, st, xs, ys, hs, ks)
+    }
+
+    /// Load a road from `.csv` or `.xodr` (by extension).
+    pub fn from_file(path: &Path) -> Result<Self, RoadError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| err(format!("cannot read road file {}: {e}", path.display())))?;
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        match ext.as_str() {
+            "xodr" => Self::from_xodr(&name, &text),
+            "csv" => Self::from_csv(&name, &text),
+            _ => Err(err(format!(
+                "road file {}: expected a .csv or .xodr extension",
+                path.display()
+            ))),
+        }
+        .map_err(|e| err(format!("{}: {e}", path.display())))
+    }
+
+    /// CSV with a header naming the columns: `s, curvature` and optionally `x, y, heading` (all three).
+    /// Without positions the line is integrated from the curvature, starting at the origin heading east.
+    pub fn from_csv(name: &str, text: &str) -> Result<Self, RoadError> {
+        let mut rdr = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .comment(Some(b'#'))
+            .from_reader(text.as_bytes());
+        let headers = rdr
+            .headers()
+            .map_err(|e| err(format!("CSV header: {e}")))?
+            .clone();
+        let col = |n: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(n));
+        let (Some(is), Some(ik)) = (col("s"), col("curvature")) else {
+            return Err(err(
+                "CSV needs columns `s` and `curvature` (and optionally `x`, `y`, `heading`)",
+            ));
+        };
+        let pos = match (col("x"), col("y"), col("heading")) {
+            (Some(a), Some(b), Some(c)) => Some((a, b, c)),
+            (None, None, None) => None,
+            _ => {
+                return Err(err(
+                    "CSV columns `x`, `y`, `heading` come together or not at all",
+                ))
+            }
+        };
+        let (mut s, mut k, mut x, mut y, mut h) = (vec![], vec![], vec![], vec![], vec![]);
+        for (line, rec) in rdr.records().enumerate() {
+            let rec = rec.map_err(|e| err(format!("CSV record {}: {e}", line + 2)))?;
+            let num = |i: usize| -> Result<f64, RoadError> {
+                let f = rec.get(i).unwrap_or("");
+                f.parse::<f64>()
+                    .map_err(|_| err(format!("CSV line {}: `{f}` is not a number", line + 2)))
+            };
+            s.push(num(is)?);
+            k.push(num(ik)?);
+            if let Some((a, b, c)) = pos {
+                x.push(num(a)?);
+                y.push(num(b)?);
+                h.push(num(c)?);
+            }
+        }
+        if pos.is_some() {
+            return Self::from_samples(name, s, x, y, h, k);
+        }
+        // Integrate: curvature linear between rows.
+        let n = s.len();
+        if n < 2 {
+            return Err(err("a road needs at least two samples"));
+        }
+        let (mut xx, mut yy, mut hh) = (0.0, 0.0, 0.0);
+        x.push(0.0);
+        y.push(0.0);
+        h.push(0.0);
+        for i in 1..n {
+            let len = s[i] - s[i - 1];
+            if len.is_nan() || len <= 0.0 {
+                return Err(err("road stations s must be strictly increasing"));
+            }
+            let (ka, kb) = (k[i - 1], k[i]);
+            let head = |sig: f64| hh + ka * sig + (kb - ka) * sig * sig / (2.0 * len);
+            let (mut sx, mut sy) = (0.0, 0.0);
+            let m = 8;
+            let st = len / m as f64;
+            for j in 0..=m {
+                let w = if j == 0 || j == m {
+                    1.0
+                } else if j % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                let a = head(j as f64 * st);
+                sx += w * a.cos();
+                sy += w * a.sin();
+            }
+            xx += sx * st / 3.0;
+            yy += sy * st / 3.0;
+            hh = head(len);
+            x.push(xx);
+            y.push(yy);
+            h.push(hh);
+        }
+        Self::from_samples(name, s, x, y, h, k)
+    }
+
+    /// The plan view of the first `<road>` of an OpenDRIVE file: `line`, `arc` and `spiral` geometries.
+    pub fn from_xodr(name: &str, text: &str) -> Result<Self, RoadError> {
+        let doc = roxmltree::Document::parse(text).map_err(|e| err(format!("XML: {e}")))?;
+        let road = doc
+            .descendants()
+            .find(|n| n.has_tag_name("road"))
+            .ok_or_else(|| err("no <road> element"))?;
+        let plan = road
+            .children()
+            .find(|n| n.has_tag_name("planView"))
+            .ok_or_else(|| err("<road> has no <planView>"))?;
+        let attr = |n: roxmltree::Node, a: &str| -> Result<f64, RoadError> {
+            let v = n
+                .attribute(a)
+                .ok_or_else(|| err(format!("<{}> lacks attribute `{a}`", n.tag_name().name())))?;
+            v.trim().parse::<f64>().map_err(|_| {
+                err(format!(
+                    "<{}> {a}=\"{v}\" is not a number",
+                    n.tag_name().name()
+                ))
+            })
+        };
+        let mut segs = Vec::new();
+        let mut start = None;
+        for g in plan.children().filter(|n| n.has_tag_name("geometry")) {
+            let length = attr(g, "length")?;
+            if start.is_none() {
+                start = Some((attr(g, "x")?, attr(g, "y")?, attr(g, "hdg")?));
+            }
+            let kind = g
+                .children()
+                .find(|n| n.is_element())
+                .ok_or_else(|| err("<geometry> without a shape"))?;
+            let seg = match kind.tag_name().name() {
+                "line" => Segment::Straight { length },
+                "arc" => Segment::Arc {
+                    length,
+                    curvature: attr(kind, "curvature")?,
+                },
+                "spiral" => Segment::Clothoid {
+                    length,
+                    curvature_start: attr(kind, "curvStart")?,
+                    curvature_end: attr(kind, "curvEnd")?,
+                },
+                other => {
+                    return Err(err(format!(
+                        "geometry <{other}> is not supported (line, arc and spiral are)"
+                    )))
+                }
+            };
+            if length > 1e-9 {
+                segs.push(seg);
+            }
+        }
+        let start = start.ok_or_else(|| err("<planView> has no <geometry>"))?;
+        Self::from_segments(name, start, &segs, SAMPLE_SPACING_M)
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn length(&self) -> f64 {
+        *self.s.last().unwrap() - self.s[0]
+    }
+
+    pub fn start_s(&self) -> f64 {
+        self.s[0]
+    }
+
+    pub fn end_s(&self) -> f64 {
+        *self.s.last().unwrap()
+    }
+
+    /// Index `i` with `s_i <= s < s_{i+1}` (clamped to the table), searched from `hint` and stored back.
+    #[inline]
+    fn index(&self, s: f64, hint: &mut usize) -> usize {
+        let n = self.s.len();
+        let mut i = (*hint).min(n - 2);
+        if s >= self.s[i] {
+            if i + 2 < n && s >= self.s[i + 1] {
+                if s - self.s[i + 1] > 64.0 * (self.s[i + 1] - self.s[i]) {
+                    i = self
+                        .s
+                        .partition_point(|&v| v <= s)
+                        .saturating_sub(1)
+                        .min(n - 2);
+                } else {
+                    while i + 2 < n && s >= self.s[i + 1] {
+                        i += 1;
+                    }
+                }
+            }
+        } else if self.s[i] - s > 64.0 * (self.s[i + 1] - self.s[i]) {
+            i = self
+                .s
+                .partition_point(|&v| v <= s)
+                .saturating_sub(1)
+                .min(n - 2);
+        } else {
+            while i > 0 && s < self.s[i] {
+                i -= 1;
+            }
+        }
+        *hint = i;
+        i
+    }
+
+    /// Curvature of the interpolated heading at `s` (0 beyond the ends): the one the kinematics use.
+    #[inline]
+    pub fn kinematic_curvature(&self, s: f64, hint: &mut usize) -> f64 {
+        if s < self.s[0] || s >= self.end_s() {
+            return 0.0;
+        }
+        self.k_geo[self.index(s, hint)]
+    }
+
+    /// Curvature as given by the source, linear between samples (0 beyond the ends).
+    #[inline]
+    pub fn curvature(&self, s: f64, hint: &mut usize) -> f64 {
+        if s < self.s[0] || s > self.end_s() {
+            return 0.0;
+        }
+        let i = self.index(s, hint);
+        let a = (s - self.s[i]) / (self.s[i + 1] - self.s[i]);
+        self.k[i] + a * (self.k[i + 1] - self.k[i])
+    }
+
+    /// Position, tangent and heading at station `s`.
+    #[inline]
+    pub fn point(&self, s: f64, hint: &mut usize) -> RoadPoint {
+        let n = self.s.len();
+        let end = |j: usize, d: f64| RoadPoint {
+            x: self.x[j] + d * self.tx[j],
+            y: self.y[j] + d * self.ty[j],
+            tx: self.tx[j],
+            ty: self.ty[j],
+            heading: self.h[j],
+        };
+        if s < self.s[0] {
+            return end(0, s - self.s[0]);
+        }
+        if s >= self.s[n - 1] {
+            return end(n - 1, s - self.s[n - 1]);
+        }
+        let i = self.index(s, hint);
+        let dl = self.s[i + 1] - self.s[i];
+        let u = (s - self.s[i]) / dl;
+        let (u2, u3) = (u * u, u * u * u);
+        let h00 = 2.0 * u3 - 3.0 * u2 + 1.0;
+        let h10 = (u3 - 2.0 * u2 + u) * dl;
+        let h01 = -2.0 * u3 + 3.0 * u2;
+        let h11 = (u3 - u2) * dl;
+        let x = h00 * self.x[i] + h10 * self.tx[i] + h01 * self.x[i + 1] + h11 * self.tx[i + 1];
+        let y = h00 * self.y[i] + h10 * self.ty[i] + h01 * self.y[i + 1] + h11 * self.ty[i + 1];
+        let heading = self.h[i] + u * (self.h[i + 1] - self.h[i]);
+        // Tangent: normalised chord of the two sample tangents (cheaper than sin/cos, same to O(ds^2 k^2)).
+        let (ax, ay) = (
+            self.tx[i] + u * (self.tx[i + 1] - self.tx[i]),
+            self.ty[i] + u * (self.ty[i + 1] - self.ty[i]),
+        );
+        let inv = 1.0 / (ax * ax + ay * ay).sqrt();
+        RoadPoint {
+            x,
+            y,
+            tx: ax * inv,
+            ty: ay * inv,
+            heading,
+        }
+    }
+
+    /// The station and signed lateral offset (> 0 left of the line) of point `(px, py)`, by Newton's method
+    /// on `(p - c(s)) . t(s) = 0` started at `s_guess`.
+    #[inline]
+    pub fn project(&self, px: f64, py: f64, s_guess: f64, hint: &mut usize) -> (f64, f64) {
+        let mut s = s_guess;
+        let mut lat = 0.0;
+        for _ in 0..12 {
+            let p = self.point(s, hint);
+            let (dx, dy) = (px - p.x, py - p.y);
+            let along = dx * p.tx + dy * p.ty;
+            lat = p.tx * dy - p.ty * dx;
+            let k = self.kinematic_curvature(s, hint);
+            let denom = (1.0 - k * lat).max(0.1);
+            let step = along / denom;
+            s += step;
+            // The lateral offset moves by O(step * heading change) with the last step: below 1e-8 m.
+            if step.abs() < 1e-7 {
+                break;
+            }
+        }
+        (s, lat)
+    }
+}
+
+fn kappa_right(kappa: &impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
+    kappa(a + 1e-9 * (b - a))
+}
+
+fn kappa_left(kappa: &impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
+    kappa(b - 1e-9 * (b - a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn arc_is_a_circle_and_projection_inverts_offsets() {
+        let r = 200.0;
+        let road = Road::from_segments(
+            "arc",
+            (0.0, 0.0, 0.0),
+            &[Segment::Arc {
+                length: 600.0,
+                curvature: 1.0 / r,
+            }],
+            0.5,
+        )
+        .unwrap();
+        let mut hint = 0;
+        for s in [0.0, 13.37, 250.0, 599.0] {
+            let p = road.point(s, &mut hint);
+            // centre of the circle at (0, r)
+            let d = ((p.x).powi(2) + (p.y - r).powi(2)).sqrt();
+            assert!((d - r).abs() < 1e-6, "s = {s}: {d}");
+            assert!((p.heading - s / r).abs() < 1e-9);
+            assert!((road.kinematic_curvature(s, &mut hint) - 1.0 / r).abs() < 1e-9);
+            for off in [-1.5, 0.3, 2.0] {
+                let q = (p.x - off * p.ty, p.y + off * p.tx);
+                let (s2, lat) = road.project(q.0, q.1, s + 3.0, &mut hint);
+                assert!((s2 - s).abs() < 1e-5, "{s} vs {s2}");
+                assert!((lat - off).abs() < 1e-6, "{off} vs {lat}");
+            }
+        }
+    }
+
+    #[test]
+    fn clothoid_heading_and_csv_round_trip() {
+        let segs = [
+            Segment::Straight { length: 20.0 },
+            Segment::Clothoid {
+                length: 50.0,
+                curvature_start: 0.0,
+                curvature_end: 0.01,
+            },
+            Segment::Arc {
+                length: 30.0,
+                curvature: 0.01,
+            },
+        ];
+        let road = Road::from_segments("c", (1.0, 2.0, 0.3), &segs, 0.5).unwrap();
+        let mut hint = 0;
+        // heading after the clothoid: 0.3 + 0.5 * 0.01 * 50
+        let p = road.point(70.0, &mut hint);
+        assert!((p.heading - (0.3 + 0.25)).abs() < 1e-9);
+        assert!((road.curvature(45.0, &mut hint) - 0.005).abs() < 1e-9);
+        // s, curvature CSV integrates to the same shape (up to the start pose).
+        let mut csv = String::from("s,curvature\n");
+        for i in 0..=200 {
+            let s = i as f64 * 0.5;
+            csv += &format!("{s},{}\n", road.curvature(s, &mut hint));
+        }
+        let r2 = Road::from_csv("c2", &csv).unwrap();
+        let a = road.point(100.0, &mut hint);
+        let b = r2.point(100.0, &mut 0);
+        assert!((b.heading - (a.heading - 0.3)).abs() < 1e-6);
+        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+        let (dx, dy) = (a.x - 1.0, a.y - 2.0);
+        let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
+        assert!((lx - b.x).abs() < 1e-3 && (ly - b.y).abs() < 1e-3);
+    }
+
+    #[test]
+    fn heading_is_unwrapped() {
+        let csv = "s,x,y,curvature,heading\n0,0,0,0,3.1\n1,-1,0,0,-3.1\n2,-2,0,0,-3.0\n";
+        let r = Road::from_csv("w", csv).unwrap();
+        let p = r.point(1.5, &mut 0);
+        assert!((p.heading - (std::f64::consts::TAU - 3.05)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn xodr_rejects_unknown_geometry() {
+        let x = r#"<OpenDRIVE><road><planView><geometry s="0" x="0" y="0" hdg="0" length="10"><poly3 a="0"/></geometry></planView></road></OpenDRIVE>"#;
+        let e = Road::from_xodr("p", x).unwrap_err();
+        assert!(e.0.contains("poly3"), "{e}");
+    }
+}
