@@ -1,0 +1,34 @@
+//! Generates the `dsas.v1` messages, the tonic client and server, and the encoded file descriptor set
+//! served by gRPC reflection. protoc comes from `protoc-bin-vendored`: nothing is installed or downloaded.
+use std::path::PathBuf;
+
+const PROTOS: &[&str] = &[
+    "dsas/v1/problem.proto",
+    "dsas/v1/gain_set.proto",
+    "dsas/v1/shared_control.proto",
+];
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let out_dir = PathBuf::from(std::env::var("OUT_DIR")?);
+    let protoc = protoc_bin_vendored::protoc_bin_path()?;
+    let wkt_include = protoc_bin_vendored::include_path()?;
+
+    let mut config = tonic_prost_build::Config::new();
+    config.protoc_executable(protoc);
+
+    tonic_prost_build::configure()
+        .build_client(true)
+        .build_server(true)
+        .file_descriptor_set_path(out_dir.join("dsas_v1_descriptor.bin"))
+        .compile_with_config(
+            config,
+            PROTOS,
+            &[".", wkt_include.to_str().ok_or("include path")?],
+        )?;
+
+    for p in PROTOS {
+        println!("cargo:rerun-if-changed={p}");
+    }
+    println!("cargo:rerun-if-changed=build.rs");
+    Ok(())
+}

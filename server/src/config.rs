@@ -1,0 +1,233 @@
+//! Configuration: clap flags with environment fallbacks and embedded defaults.
+
+use std::fmt;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::str::FromStr;
+use std::time::Duration;
+
+use clap::{Args, Parser, Subcommand};
+
+/// `--metrics-listen`: an address, or `off`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MetricsListen(pub Option<SocketAddr>);
+
+impl FromStr for MetricsListen {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "" | "off" | "none" | "disabled" => Ok(MetricsListen(None)),
+            a => a
+                .parse()
+                .map(|a| MetricsListen(Some(a)))
+                .map_err(|e| format!("{a:?}: {e} (an address such as 127.0.0.1:9464, or off)")),
+        }
+    }
+}
+
+impl fmt::Display for MetricsListen {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            Some(a) => write!(f, "{a}"),
+            None => f.write_str("off"),
+        }
+    }
+}
+
+/// The server's configuration (everything but the listen address is used by [`crate::serve`]).
+#[derive(Args, Clone, PartialEq)]
+pub struct Config {
+    /// gRPC listen address (`127.0.0.1:0` picks a free port; the bound address is printed).
+    #[arg(long, env = "DSAS_LISTEN", default_value = "127.0.0.1:50051")]
+    pub listen: SocketAddr,
+
+    /// Directory of the sled gain store (created if missing).
+    #[arg(long, env = "DSAS_STORE", default_value = "dsas-store")]
+    pub store: PathBuf,
+
+    /// Prometheus `/metrics` listen address, or `off`.
+    #[arg(long, env = "DSAS_METRICS_LISTEN", default_value = "127.0.0.1:9464")]
+    pub metrics_listen: MetricsListen,
+
+    /// Syntheses run at once on the blocking pool (default: the number of cores).
+    #[arg(long, env = "DSAS_MAX_CONCURRENT_SYNTHESES")]
+    pub max_concurrent_syntheses: Option<usize>,
+
+    /// Distinct syntheses running or queued; a new one beyond it is RESOURCE_EXHAUSTED.
+    #[arg(long, env = "DSAS_MAX_PENDING_SYNTHESES", default_value_t = 64)]
+    pub max_pending_syntheses: usize,
+
+    /// Step streams open at once over all connections; one more is RESOURCE_EXHAUSTED.
+    #[arg(long, env = "DSAS_MAX_STEP_STREAMS", default_value_t = 1024)]
+    pub max_step_streams: usize,
+
+    /// HTTP/2 concurrent streams per connection.
+    #[arg(long, env = "DSAS_MAX_CONCURRENT_STREAMS", default_value_t = 1024)]
+    pub max_concurrent_streams: u32,
+
+    /// Largest gRPC message accepted or sent, bytes.
+    #[arg(long, env = "DSAS_MAX_MESSAGE_BYTES", default_value_t = 4 * 1024 * 1024)]
+    pub max_message_bytes: usize,
+
+    /// PEM certificate chain; with --tls-key, serve gRPC over TLS.
+    #[arg(long, env = "DSAS_TLS_CERT", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+
+    /// PEM private key of --tls-cert.
+    #[arg(long, env = "DSAS_TLS_KEY", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+
+    /// Require `authorization: Bearer TOKEN` on every RPC but grpc.health.v1.
+    #[arg(long, env = "DSAS_AUTH_TOKEN", hide_env_values = true)]
+    pub auth_token: Option<String>,
+
+    /// On SIGTERM/SIGINT, how long in-flight RPCs may take to finish before the server exits anyway.
+    #[arg(long, env = "DSAS_SHUTDOWN_GRACE_SECS", default_value_t = 10.0)]
+    pub shutdown_grace_secs: f64,
+}
+
+impl Default for Config {
+    /// The embedded defaults, without reading the environment (for in-process servers); metrics off.
+    fn default() -> Self {
+        Self {
+            listen: "127.0.0.1:50051".parse().expect("valid address"),
+            store: PathBuf::from("dsas-store"),
+            metrics_listen: MetricsListen(None),
+            max_concurrent_syntheses: None,
+            max_pending_syntheses: 64,
+            max_step_streams: 1024,
+            max_concurrent_streams: 1024,
+            max_message_bytes: 4 * 1024 * 1024,
+            tls_cert: None,
+            tls_key: None,
+            auth_token: None,
+            shutdown_grace_secs: 10.0,
+        }
+    }
+}
+
+impl Config {
+    /// Defaults with the store at `store`.
+    pub fn with_store(store: impl Into<PathBuf>) -> Self {
+        Self {
+            store: store.into(),
+            ..Self::default()
+        }
+    }
+
+    pub fn max_concurrent_syntheses(&self) -> usize {
+        self.max_concurrent_syntheses
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .max(1)
+    }
+
+    pub fn shutdown_grace(&self) -> Duration {
+        Duration::try_from_secs_f64(self.shutdown_grace_secs.max(0.0)).unwrap_or(Duration::MAX)
+    }
+}
+
+impl fmt::Debug for Config {
+    /// The effective configuration, secrets redacted.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Config")
+            .field("listen", &self.listen)
+            .field("store", &self.store)
+            .field("metrics_listen", &format_args!("{}", self.metrics_listen))
+            .field("max_concurrent_syntheses", &self.max_concurrent_syntheses())
+            .field("max_pending_syntheses", &self.max_pending_syntheses)
+            .field("max_step_streams", &self.max_step_streams)
+            .field("max_concurrent_streams", &self.max_concurrent_streams)
+            .field("max_message_bytes", &self.max_message_bytes)
+            .field("tls_cert", &self.tls_cert)
+            .field("tls_key", &self.tls_key)
+            .field(
+                "auth_token",
+                &format_args!(
+                    "{}",
+                    if self.auth_token.is_some() {
+                        "<set>"
+                    } else {
+                        "<none>"
+                    }
+                ),
+            )
+            .field("shutdown_grace_secs", &self.shutdown_grace_secs)
+            .finish()
+    }
+}
+
+/// `dsas-server healthcheck`: one grpc.health.v1 Check, exit 0 when SERVING, 1 otherwise.
+#[derive(Args, Clone, Debug)]
+pub struct HealthcheckArgs {
+    /// Server address: `host:port` or a URL (`http://...`, `https://...`).
+    #[arg(long, env = "DSAS_HEALTHCHECK_ADDR", default_value = "127.0.0.1:50051")]
+    pub addr: String,
+    /// Service to check ("" = the whole server).
+    #[arg(long, default_value = "")]
+    pub service: String,
+    /// PEM CA certificate to verify a TLS server with (implies https).
+    #[arg(long, env = "DSAS_HEALTHCHECK_TLS_CA")]
+    pub tls_ca: Option<PathBuf>,
+    /// TLS server name to verify (default: the host of --addr).
+    #[arg(long)]
+    pub tls_domain: Option<String>,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 3.0)]
+    pub timeout_secs: f64,
+}
+
+#[derive(Subcommand, Clone, Debug)]
+pub enum Command {
+    /// Check a running server's health (for container health checks).
+    Healthcheck(HealthcheckArgs),
+}
+
+/// `dsas-server`: gRPC control-as-a-service for the shared-steering controller.
+#[derive(Parser, Clone, Debug)]
+#[command(name = "dsas-server", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub config: Config,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flags_parse_and_metrics_can_be_off() {
+        let cli = Cli::try_parse_from([
+            "dsas-server",
+            "--listen",
+            "127.0.0.1:0",
+            "--store",
+            "/tmp/x",
+            "--metrics-listen",
+            "off",
+            "--max-concurrent-syntheses",
+            "3",
+            "--auth-token",
+            "secret",
+        ])
+        .unwrap();
+        assert!(cli.command.is_none());
+        let c = cli.config;
+        assert_eq!(c.metrics_listen, MetricsListen(None));
+        assert_eq!(c.max_concurrent_syntheses(), 3);
+        let dbg = format!("{c:?}");
+        assert!(!dbg.contains("secret") && dbg.contains("<set>"), "{dbg}");
+    }
+
+    #[test]
+    fn tls_needs_both_files_and_healthcheck_is_a_subcommand() {
+        assert!(Cli::try_parse_from(["dsas-server", "--tls-cert", "c.pem"]).is_err());
+        let cli =
+            Cli::try_parse_from(["dsas-server", "healthcheck", "--addr", "127.0.0.1:1"]).unwrap();
+        match cli.command {
+            Some(Command::Healthcheck(h)) => assert_eq!(h.addr, "127.0.0.1:1"),
+            None => panic!("no subcommand"),
+        }
+    }
+}

@@ -1,0 +1,314 @@
+//! The gain service without gRPC: the store, validation, single-flight synthesis on the blocking pool.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use dsas_control::canonical::canonical_bytes;
+use dsas_control::validate::validate;
+use dsas_control::{PdcLaw, Problem, ALGORITHM_VERSION};
+use dsas_gain_store::{GainSetId, GainStore, RecordKey};
+use dsas_proto::v1 as pb;
+use prost::Message;
+use tokio::sync::{watch, Semaphore};
+use tracing::{info, warn};
+
+use crate::convert::{gain_set_from_pb, gain_set_to_pb, problem_from_request};
+use crate::error::ServiceError;
+use crate::metrics::Metrics;
+
+/// Where the gain store is.
+#[derive(Clone, Debug)]
+pub enum StoreState {
+    Opening,
+    Open(GainStore),
+    Failed(String),
+}
+
+/// What a synthesis flight hands to every waiter.
+type FlightResult = Result<(Arc<pb::GainSet>, bool), ServiceError>;
+
+/// A gain set resolved for a Step stream.
+pub struct ResolvedLaw {
+    pub id: String,
+    pub law: PdcLaw,
+}
+
+/// The shared state behind every RPC.
+pub struct Core {
+    store: watch::Receiver<StoreState>,
+    flights: Mutex<HashMap<GainSetId, watch::Receiver<Option<FlightResult>>>>,
+    synth_slots: Arc<Semaphore>,
+    max_pending: usize,
+    pub metrics: Arc<Metrics>,
+}
+
+/// Removes a flight from the map when its task ends, however it ends.
+struct FlightGuard {
+    core: Arc<Core>,
+    id: GainSetId,
+}
+
+impl Drop for FlightGuard {
+    fn drop(&mut self) {
+        if let Ok(mut m) = self.core.flights.lock() {
+            m.remove(&self.id);
+        }
+    }
+}
+
+fn decode_gain_set(id: &GainSetId, bytes: &[u8]) -> Result<pb::GainSet, ServiceError> {
+    let g = pb::GainSet::decode(bytes).map_err(|e| ServiceError::Undecodable {
+        id: id.to_hex(),
+        reason: e.to_string(),
+    })?;
+    if g.id != id.to_hex() {
+        return Err(ServiceError::Undecodable {
+            id: id.to_hex(),
+            reason: format!("payload claims id {:?}", g.id),
+        });
+    }
+    Ok(g)
+}
+
+/// Parse a gain-set id given in request field `field`.
+pub fn parse_id(field: &str, s: &str) -> Result<GainSetId, ServiceError> {
+    GainSetId::parse_hex(s).map_err(|e| ServiceError::bad_request(field, e.to_string()))
+}
+
+impl Core {
+    pub fn new(
+        store: watch::Receiver<StoreState>,
+        max_concurrent_syntheses: usize,
+        max_pending: usize,
+        metrics: Arc<Metrics>,
+    ) -> Arc<Self> {
+        Arc::new(Self {
+            store,
+            flights: Mutex::new(HashMap::new()),
+            synth_slots: Arc::new(Semaphore::new(max_concurrent_syntheses.max(1))),
+            max_pending: max_pending.max(1),
+            metrics,
+        })
+    }
+
+    /// The open store, waiting while it is being opened.
+    pub async fn store(&self) -> Result<GainStore, ServiceError> {
+        let mut rx = self.store.clone();
+        let state = rx
+            .wait_for(|s| !matches!(s, StoreState::Opening))
+            .await
+            .map_err(|_| ServiceError::Unavailable("gain store closed".into()))?;
+        match &*state {
+            StoreState::Open(s) => Ok(s.clone()),
+            StoreState::Failed(e) => Err(ServiceError::Unavailable(format!(
+                "gain store unavailable: {e}"
+            ))),
+            StoreState::Opening => unreachable!(),
+        }
+    }
+
+    async fn blocking<T: Send + 'static>(
+        f: impl FnOnce() -> Result<T, ServiceError> + Send + 'static,
+    ) -> Result<T, ServiceError> {
+        tokio::task::spawn_blocking(f)
+            .await
+            .map_err(|e| ServiceError::Internal(format!("blocking task failed: {e}")))?
+    }
+
+    /// The stored gain set `id`; `Ok(None)` if there is none.
+    pub async fn lookup(&self, id: GainSetId) -> Result<Option<pb::GainSet>, ServiceError> {
+        let store = self.store().await?;
+        Self::blocking(move || match store.get(&id)? {
+            None => Ok(None),
+            Some(bytes) => decode_gain_set(&id, &bytes).map(Some),
+        })
+        .await
+    }
+
+    /// `GetGainSet`.
+    pub async fn get(&self, id: GainSetId) -> Result<pb::GainSet, ServiceError> {
+        self.lookup(id)
+            .await?
+            .ok_or_else(|| ServiceError::NotFound(id.to_hex()))
+    }
+
+    /// The Step law of gain set `id`.
+    pub async fn resolve_law(&self, id: GainSetId) -> Result<ResolvedLaw, ServiceError> {
+        let g = self.get(id).await?;
+        let cg = gain_set_from_pb(&g).map_err(|e| ServiceError::Undecodable {
+            id: id.to_hex(),
+            reason: e.to_string(),
+        })?;
+        Ok(ResolvedLaw {
+            id: id.to_hex(),
+            law: PdcLaw::from_gain_set(&cg),
+        })
+    }
+
+    /// `ListGainSets`.
+    pub async fn list(&self) -> Result<pb::ListGainSetsResponse, ServiceError> {
+        let store = self.store().await?;
+        Self::blocking(move || {
+            let mut out = pb::ListGainSetsResponse::default();
+            for entry in store.list()? {
+                let key = entry.key.to_string();
+                let fault = |reason: String| pb::StoreFault {
+                    key: match &entry.key {
+                        RecordKey::Id(id) => id.to_hex(),
+                        RecordKey::Foreign(raw) => hex::encode(raw),
+                    },
+                    reason,
+                };
+                let (id, info) = match (&entry.key, &entry.status) {
+                    (RecordKey::Id(id), Ok(info)) => (*id, *info),
+                    (_, Err(e)) => {
+                        out.faults.push(fault(e.to_string()));
+                        continue;
+                    }
+                    (RecordKey::Foreign(_), Ok(_)) => {
+                        out.faults.push(fault(format!("{key}: not an id")));
+                        continue;
+                    }
+                };
+                // The record may have changed between list and get; report what get says.
+                let g = match store.get(&id) {
+                    Ok(Some(bytes)) => decode_gain_set(&id, &bytes),
+                    Ok(None) => continue,
+                    Err(e) => Err(e.into()),
+                };
+                match g {
+                    Ok(g) => out.gain_sets.push(pb::GainSetSummary {
+                        id: g.id,
+                        algorithm_version: g.algorithm_version,
+                        gamma: g.gamma,
+                        output_bound: g.output_bound,
+                        tau1: g.tau1,
+                        wind_bound_n: g.wind_bound_n,
+                        wind_bound_source: g.wind_bound_source,
+                        wind_capacity_n: g.wind_capacity_n,
+                        speed_min_mps: g.premises.as_ref().map_or(0.0, |p| p.speed_min_mps),
+                        speed_max_mps: g.premises.as_ref().map_or(0.0, |p| p.speed_max_mps),
+                        payload_bytes: info.payload_len,
+                    }),
+                    Err(e) => out.faults.push(fault(e.to_string())),
+                }
+            }
+            Ok(out)
+        })
+        .await
+    }
+
+    /// `Synthesize`: validate, answer a hit from the store, otherwise join or start the one synthesis
+    /// of this problem. Returns the gain set and whether it was cached.
+    pub async fn synthesize(
+        self: &Arc<Self>,
+        req: &pb::SynthesizeRequest,
+    ) -> Result<(Arc<pb::GainSet>, bool), ServiceError> {
+        self.metrics.synthesize_requests.inc();
+        let problem = problem_from_request(req)?;
+        validate(&problem)?;
+        let id = GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(&problem));
+
+        match self.lookup(id).await {
+            Ok(Some(g)) => {
+                self.metrics.gain_cache_hits.inc();
+                return Ok((Arc::new(g), true));
+            }
+            Ok(None) => {}
+            // A corrupt or undecodable record is reported and synthesised anew (the put replaces it).
+            Err(e) if e.code() == tonic::Code::DataLoss => {
+                warn!(gain_set_id = %id, error = %e, "stored gain set unusable; synthesising again");
+            }
+            Err(e) => return Err(e),
+        }
+        self.metrics.gain_cache_misses.inc();
+
+        let mut rx = {
+            let mut flights = self
+                .flights
+                .lock()
+                .map_err(|_| ServiceError::Internal("flight table poisoned".into()))?;
+            if let Some(rx) = flights.get(&id) {
+                info!(gain_set_id = %id, "joining the synthesis in flight");
+                rx.clone()
+            } else {
+                if flights.len() >= self.max_pending {
+                    return Err(ServiceError::Exhausted(format!(
+                        "{} distinct syntheses are pending (limit --max-pending-syntheses = {}); retry later",
+                        flights.len(),
+                        self.max_pending
+                    )));
+                }
+                let (tx, rx) = watch::channel(None);
+                flights.insert(id, rx.clone());
+                let guard = FlightGuard {
+                    core: self.clone(),
+                    id,
+                };
+                let core = self.clone();
+                tokio::spawn(async move {
+                    let result = core.run_flight(id, problem).await;
+                    // Leave the table first: a request that arrives now finds the store (or, after a
+                    // failure, starts afresh: failures are never cached).
+                    drop(guard);
+                    let _ = tx.send(Some(result));
+                });
+                rx
+            }
+        };
+        let r = rx
+            .wait_for(|r| r.is_some())
+            .await
+            .map_err(|_| ServiceError::Internal("synthesis task ended without a result".into()))?;
+        r.clone().expect("waited for Some")
+    }
+
+    /// One synthesis: wait for a slot, re-check the store, solve on the blocking pool, store.
+    async fn run_flight(self: &Arc<Self>, id: GainSetId, problem: Problem) -> FlightResult {
+        let _permit = self
+            .synth_slots
+            .clone()
+            .acquire_owned()
+            .await
+            .map_err(|_| ServiceError::Unavailable("server is shutting down".into()))?;
+        let store = self.store().await?;
+        let metrics = self.metrics.clone();
+        Self::blocking(move || {
+            // A flight that ended just before this one was created may have stored it already.
+            if let Ok(Some(bytes)) = store.get(&id) {
+                if let Ok(g) = decode_gain_set(&id, &bytes) {
+                    metrics.gain_cache_hits.inc();
+                    return Ok((Arc::new(g), true));
+                }
+            }
+            metrics.syntheses.inc();
+            let t0 = Instant::now();
+            info!(gain_set_id = %id, "synthesis started");
+            let result = dsas_control::synthesize(&problem);
+            let secs = t0.elapsed().as_secs_f64();
+            metrics.synthesis_seconds.observe(secs);
+            let mut gs = match result {
+                Ok(gs) => gs,
+                Err(e) => {
+                    metrics.synthesis_failures.inc();
+                    warn!(gain_set_id = %id, seconds = secs, error = %e, "synthesis failed");
+                    return Err(e.into());
+                }
+            };
+            gs.id = id.to_hex();
+            let g = gain_set_to_pb(&gs);
+            store.put(&id, &g.encode_to_vec())?;
+            info!(
+                gain_set_id = %id,
+                seconds = secs,
+                gamma = gs.gamma,
+                tau1 = gs.tau1,
+                wind_bound_n = gs.wind_bound_n,
+                "synthesis stored"
+            );
+            Ok((Arc::new(g), false))
+        })
+        .await
+    }
+}

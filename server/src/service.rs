@@ -1,0 +1,91 @@
+//! The `dsas.v1.SharedControl` gRPC handlers: thin adapters over [`Core`].
+
+use std::sync::Arc;
+
+use dsas_proto::v1 as pb;
+use dsas_proto::v1::shared_control_server::SharedControl;
+use tokio::sync::{watch, Semaphore};
+use tonic::{Request, Response, Status, Streaming};
+use tracing::info;
+
+use crate::core::{parse_id, Core};
+use crate::error::ServiceError;
+use crate::step::StepStream;
+
+pub struct SharedControlService {
+    core: Arc<Core>,
+    step_slots: Arc<Semaphore>,
+    max_step_streams: usize,
+    shutdown: watch::Receiver<bool>,
+}
+
+impl SharedControlService {
+    pub fn new(core: Arc<Core>, max_step_streams: usize, shutdown: watch::Receiver<bool>) -> Self {
+        Self {
+            core,
+            step_slots: Arc::new(Semaphore::new(max_step_streams)),
+            max_step_streams,
+            shutdown,
+        }
+    }
+}
+
+#[tonic::async_trait]
+impl SharedControl for SharedControlService {
+    async fn synthesize(
+        &self,
+        request: Request<pb::SynthesizeRequest>,
+    ) -> Result<Response<pb::SynthesizeResponse>, Status> {
+        let t0 = std::time::Instant::now();
+        let r = self.core.synthesize(request.get_ref()).await;
+        match &r {
+            Ok((g, cached)) => info!(
+                gain_set_id = %g.id,
+                cached,
+                ms = t0.elapsed().as_secs_f64() * 1e3,
+                "synthesize ok"
+            ),
+            Err(e) => info!(code = ?e.code(), error = %e, "synthesize failed"),
+        }
+        let (g, cached) = r?;
+        Ok(Response::new(pb::SynthesizeResponse {
+            gain_set: Some(Arc::unwrap_or_clone(g)),
+            cached,
+        }))
+    }
+
+    async fn get_gain_set(
+        &self,
+        request: Request<pb::GetGainSetRequest>,
+    ) -> Result<Response<pb::GainSet>, Status> {
+        let id = parse_id("id", &request.get_ref().id)?;
+        Ok(Response::new(self.core.get(id).await?))
+    }
+
+    async fn list_gain_sets(
+        &self,
+        _request: Request<pb::ListGainSetsRequest>,
+    ) -> Result<Response<pb::ListGainSetsResponse>, Status> {
+        Ok(Response::new(self.core.list().await?))
+    }
+
+    type StepStream = StepStream;
+
+    async fn step(
+        &self,
+        request: Request<Streaming<pb::StepRequest>>,
+    ) -> Result<Response<Self::StepStream>, Status> {
+        let slot = self.step_slots.clone().try_acquire_owned().map_err(|_| {
+            Status::from(ServiceError::Exhausted(format!(
+                "{} Step streams are open (limit --max-step-streams = {})",
+                self.max_step_streams, self.max_step_streams
+            )))
+        })?;
+        Ok(Response::new(StepStream::new(
+            self.core.clone(),
+            request.into_inner(),
+            slot,
+            self.shutdown.clone(),
+        )))
+    }
+}
