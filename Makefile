@@ -38,3 +38,12 @@ lint:
 bench: deps
 	cargo bench -p dsas-control --bench pdc
 	tools/bench_synthesis.sh 3
+
+# Deployment checks (issue 5): the Kubernetes manifests against the API schemas, then the containerised
+# end-to-end test (tests/containers/e2e.sh: images from the dev binaries, one server container and ten
+# simulators on a compose network, a server kill and restart). It skips only without a Docker engine.
+.PHONY: container-test
+container-test: deps
+	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml
+	cargo build --workspace --all-targets
+	tests/containers/e2e.sh

@@ -1,0 +1,137 @@
+# dsas-server on Kubernetes (>= 1.24 for the native gRPC probes): a Deployment of interchangeable
+# replicas, each with its own gain-set cache, behind one Service. See deploy/README.md ("Beyond one
+# machine") for how the replicas share the work and what a lost replica costs.
+#
+#   kubectl apply -f deploy/k8s/dsas-server.yaml
+#
+# The image is the `server` target of deploy/Dockerfile, pushed to a registry the cluster pulls from.
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: dsas-server
+  labels:
+    app.kubernetes.io/name: dsas-server
+spec:
+  replicas: 2
+  selector:
+    matchLabels:
+      app.kubernetes.io/name: dsas-server
+  strategy:
+    type: RollingUpdate
+    rollingUpdate:
+      maxUnavailable: 0
+      maxSurge: 1
+  template:
+    metadata:
+      labels:
+        app.kubernetes.io/name: dsas-server
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9464"
+        prometheus.io/path: /metrics
+    spec:
+      # SIGTERM: NOT_SERVING at once (readiness drops, the Service stops routing), open Step streams end
+      # with UNAVAILABLE (clients reconnect elsewhere), in-flight RPCs get DSAS_SHUTDOWN_GRACE_SECS.
+      terminationGracePeriodSeconds: 20
+      automountServiceAccountToken: false
+      securityContext:
+        runAsNonRoot: true
+        runAsUser: 10001
+        runAsGroup: 10001
+        fsGroup: 10001
+        seccompProfile:
+          type: RuntimeDefault
+      containers:
+        - name: dsas-server
+          image: dsas-server:latest
+          imagePullPolicy: IfNotPresent
+          ports:
+            - name: grpc
+              containerPort: 50051
+            - name: metrics
+              containerPort: 9464
+          env:
+            - name: DSAS_LISTEN
+              value: 0.0.0.0:50051
+            - name: DSAS_METRICS_LISTEN
+              value: 0.0.0.0:9464
+            - name: DSAS_STORE
+              value: /var/lib/dsas/store
+            # One synthesis per CPU of the limit below; more would only share the same cores.
+            - name: DSAS_MAX_CONCURRENT_SYNTHESES
+              value: "2"
+            - name: DSAS_SHUTDOWN_GRACE_SECS
+              value: "10"
+          # A synthesis keeps its CPU busy for tens of seconds; the Step path is light.
+          resources:
+            requests:
+              cpu: "1"
+              memory: 256Mi
+            limits:
+              cpu: "2"
+              memory: 1Gi
+          securityContext:
+            allowPrivilegeEscalation: false
+            readOnlyRootFilesystem: true
+            capabilities:
+              drop: ["ALL"]
+          # grpc.health.v1: NOT_SERVING until the store is open and from the start of shutdown.
+          startupProbe:
+            grpc:
+              port: 50051
+            periodSeconds: 2
+            failureThreshold: 30
+          readinessProbe:
+            grpc:
+              port: 50051
+              service: dsas.v1.SharedControl
+            periodSeconds: 5
+            timeoutSeconds: 3
+            failureThreshold: 2
+          # Generous: a replica busy with two syntheses must not be restarted for a slow answer.
+          livenessProbe:
+            grpc:
+              port: 50051
+            periodSeconds: 10
+            timeoutSeconds: 5
+            failureThreshold: 6
+          volumeMounts:
+            - name: store
+              mountPath: /var/lib/dsas
+      volumes:
+        # The gain store is a cache of pure functions of their key: a replica that is replaced starts
+        # empty and re-synthesises on demand. For a cache that survives rescheduling, run the same pod
+        # template as a StatefulSet with a volumeClaimTemplate mounted here (sled locks its directory:
+        # one volume per replica, never a shared one).
+        - name: store
+          emptyDir:
+            sizeLimit: 1Gi
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: dsas-server
+  labels:
+    app.kubernetes.io/name: dsas-server
+spec:
+  selector:
+    app.kubernetes.io/name: dsas-server
+  ports:
+    - name: grpc
+      port: 50051
+      targetPort: grpc
+      appProtocol: kubernetes.io/h2c
+    - name: metrics
+      port: 9464
+      targetPort: metrics
+---
+# Keep one replica up through voluntary disruptions (node drains, upgrades).
+apiVersion: policy/v1
+kind: PodDisruptionBudget
+metadata:
+  name: dsas-server
+spec:
+  minAvailable: 1
+  selector:
+    matchLabels:
+      app.kubernetes.io/name: dsas-server
