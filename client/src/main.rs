@@ -4,9 +4,14 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use dsas_client::run::{describe, run_scenario, Output};
+use std::time::Duration;
+
+use dsas_client::demo::{run_demo, DemoOptions};
+use dsas_client::fleet::{self, FleetOptions};
+use dsas_client::remote::{Paced, Remote, RemoteConfig, RemoteError};
+use dsas_client::run::{describe, run_scenario, spinner, Output};
 use dsas_client::scenario::{self, Options, ScenarioKind};
-use dsas_client::sim::LocalController;
+use dsas_client::sim::{Controller, LocalController};
 use dsas_client::synth;
 use dsas_control::params::VehicleParams;
 use dsas_control::{ControlError, Problem};
@@ -29,82 +34,59 @@ struct Source {
     /// Compute in-process (dsas-control).
     #[arg(long)]
     local: bool,
-    /// A dsas server, e.g. http://127.0.0.1:50051 (not yet available in this client).
+    /// A dsas server, e.g. http://127.0.0.1:50051: every control sample through its Step stream.
     #[arg(long, value_name = "URL", env = "DSAS_SERVER")]
     server: Option<String>,
 }
 
-#[derive(Subcommand, Debug)]
-enum Command {
-    /// Synthesise a gain set (Theorem 1) and print its summary or, with --json, the whole gain set.
-    Synth {
-        #[command(flatten)]
-        source: Source,
-        /// JSON of VehicleParams (camelCase keys; missing keys take Table 1 values).
-        #[arg(long, value_name = "FILE", conflicts_with = "problem")]
-        vehicle: Option<PathBuf>,
-        /// JSON of a whole Problem (vehicle, driver, design; missing keys take defaults).
-        #[arg(long, value_name = "FILE")]
-        problem: Option<PathBuf>,
-        /// Print the gain set as JSON (proto3 JSON names).
-        #[arg(long)]
-        json: bool,
-        /// Also write the gain set JSON to this file.
-        #[arg(long, value_name = "FILE")]
-        out: Option<PathBuf>,
-    },
-    /// Run scenarios: trace.csv, summary.json and plots under OUT/SCENARIO/.
-    Run(RunArgs),
-    /// N simulators at once against a server (not yet available).
-    Fleet {
-        #[arg(long, env = "DSAS_SERVER")]
-        server: Option<String>,
-        #[arg(long, default_value_t = 8)]
-        clients: usize,
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        rest: Vec<String>,
-    },
-    /// Start a server in-process and run the three tests through it (not yet available).
-    Demo {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        rest: Vec<String>,
-    },
-    /// Benchmarks against a server (not yet available).
-    Bench {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        rest: Vec<String>,
-    },
+/// How to talk to a server.
+#[derive(Args, Debug, Clone)]
+struct RemoteArgs {
+    /// Bearer token for a server started with --auth-token.
+    #[arg(long, env = "DSAS_AUTH_TOKEN", hide_env_values = true)]
+    auth_token: Option<String>,
+    /// PEM CA certificate for an https:// server.
+    #[arg(long, value_name = "FILE")]
+    tls_ca: Option<PathBuf>,
+    /// TLS server name, if not the URL's host.
+    #[arg(long)]
+    tls_domain: Option<String>,
+    /// A Step reply later than this is an outage (T_c = 0) and the stream is re-opened, ms.
+    #[arg(long, default_value_t = 1000, value_name = "MS")]
+    step_timeout_ms: u64,
+    /// Connecting and opening a stream, ms.
+    #[arg(long, default_value_t = 2000, value_name = "MS")]
+    connect_timeout_ms: u64,
+    /// Longest reconnection backoff, ms (it starts at 100 ms and doubles).
+    #[arg(long, default_value_t = 2000, value_name = "MS")]
+    max_backoff_ms: u64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum ScenarioArg {
-    WindGust,
-    AssistanceLevels,
-    LaneChange,
-    LaneKeeping,
-    /// The paper's three tests.
-    Paper,
+impl RemoteArgs {
+    fn config(&self, url: &str) -> Result<RemoteConfig, Failure> {
+        if self.step_timeout_ms == 0 || self.connect_timeout_ms == 0 || self.max_backoff_ms < 100 {
+            return Err(Failure::Other(
+                "--step-timeout-ms and --connect-timeout-ms must be > 0, --max-backoff-ms >= 100"
+                    .into(),
+            ));
+        }
+        let mut c = RemoteConfig::new(url);
+        c.auth_token = self.auth_token.clone();
+        c.tls_ca = self.tls_ca.clone();
+        c.tls_domain = self.tls_domain.clone();
+        c.step_timeout = Duration::from_millis(self.step_timeout_ms);
+        c.connect_timeout = Duration::from_millis(self.connect_timeout_ms);
+        c.backoff_max = Duration::from_millis(self.max_backoff_ms);
+        Ok(c)
+    }
 }
 
-#[derive(Args, Debug)]
-struct RunArgs {
-    /// Scenario(s) to run.
-    #[arg(required = true, value_enum)]
-    scenarios: Vec<ScenarioArg>,
-    #[command(flatten)]
-    source: Source,
-    /// Output directory.
-    #[arg(long, default_value = "dsas-out")]
-    out: PathBuf,
+/// Scenario overrides shared by run, fleet and demo.
+#[derive(Args, Debug, Clone)]
+struct ScenarioArgs {
     /// Road file for lane-keeping (.csv with s,x,y,curvature,heading or s,curvature; or .xodr).
     #[arg(long, value_name = "FILE")]
     road: Option<PathBuf>,
-    /// Use this gain set (JSON of `dsas synth --json`) instead of the scenario's own.
-    #[arg(long, value_name = "FILE")]
-    gain_set: Option<PathBuf>,
-    /// Gain-set cache directory (default OUT/gain-sets).
-    #[arg(long, value_name = "DIR", env = "DSAS_CACHE")]
-    cache: Option<PathBuf>,
     /// Integration step, s (default 0.001).
     #[arg(long)]
     dt: Option<f64>,
@@ -129,6 +111,156 @@ struct RunArgs {
     /// Driver-torque normalisation T_d,max of (11), N m (the law's driver activity; not part of Theorem 1).
     #[arg(long, value_name = "NM")]
     driver_max_torque: Option<f64>,
+    /// Pace the simulation at this multiple of wall-clock time (1 = real time); default: as fast as possible.
+    #[arg(long, value_name = "FACTOR")]
+    realtime: Option<f64>,
+}
+
+impl ScenarioArgs {
+    fn options(&self) -> Result<Options, Failure> {
+        if let Some(f) = self.realtime {
+            if !(f.is_finite() && f > 0.0) {
+                return Err(Failure::Other("--realtime must be finite and > 0".into()));
+            }
+        }
+        Ok(Options {
+            road_file: self.road.clone(),
+            dt_s: self.dt,
+            duration_s: self.duration,
+            wind_n: self.wind,
+            speed_mps: self.speed,
+            linear_driver: self.linear_driver,
+            max_driver_torque_nm: self.driver_max_torque,
+            engagement: self.engagement,
+            lateral_accel_mps2: self.lateral_accel,
+        })
+    }
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Synthesise a gain set (Theorem 1) and print its summary or, with --json, the whole gain set.
+    Synth {
+        #[command(flatten)]
+        source: Source,
+        #[command(flatten)]
+        remote: RemoteArgs,
+        /// JSON of VehicleParams (camelCase keys; missing keys take Table 1 values).
+        #[arg(long, value_name = "FILE", conflicts_with = "problem")]
+        vehicle: Option<PathBuf>,
+        /// JSON of a whole Problem (vehicle, driver, design; missing keys take defaults).
+        #[arg(long, value_name = "FILE")]
+        problem: Option<PathBuf>,
+        /// Print the gain set as JSON (proto3 JSON names).
+        #[arg(long)]
+        json: bool,
+        /// Also write the gain set JSON to this file.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
+    },
+    /// Run scenarios: trace.csv, summary.json and plots under OUT/SCENARIO/.
+    Run(RunArgs),
+    /// N simulators at once against a server: aggregate steps/s, step latency, errors, syntheses.
+    Fleet(FleetArgs),
+    /// The main job: dsas-server in-process (embedded store), the paper's three tests through its Step
+    /// stream, plots and summaries in --out.
+    Demo(DemoArgs),
+    /// Benchmarks against a server (not yet available).
+    Bench {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        rest: Vec<String>,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ScenarioArg {
+    WindGust,
+    AssistanceLevels,
+    LaneChange,
+    LaneKeeping,
+    /// The paper's three tests.
+    Paper,
+}
+
+#[derive(Args, Debug)]
+struct FleetArgs {
+    /// The server, e.g. http://127.0.0.1:50051.
+    #[arg(long, value_name = "URL", env = "DSAS_SERVER")]
+    server: String,
+    #[command(flatten)]
+    remote: RemoteArgs,
+    /// Simulators run at once, each with its own Step stream and connection.
+    #[arg(long, default_value_t = 8)]
+    clients: usize,
+    /// The scenario every simulator drives.
+    #[arg(long, value_enum, default_value = "wind-gust")]
+    scenario: ScenarioArg,
+    /// Distinct vehicles (client i drives the Table 1 car + 100 kg * (i mod N)): N gain sets in play.
+    #[arg(long, default_value_t = 1)]
+    vehicles: usize,
+    #[command(flatten)]
+    scenario_args: ScenarioArgs,
+    /// The server's Prometheus endpoint, to report its dsas_syntheses_total.
+    #[arg(long, value_name = "URL")]
+    metrics: Option<String>,
+    /// Write each client's trace (every 10th step) and summary under DIR/client-NNN/.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// No human report.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct DemoArgs {
+    /// Output directory.
+    #[arg(long, default_value = "dsas-out")]
+    out: PathBuf,
+    /// Keep the gain store in DIR (default: a temporary store, removed afterwards).
+    #[arg(long, value_name = "DIR")]
+    store: Option<PathBuf>,
+    /// Scenarios (default: the paper's three tests).
+    #[arg(value_enum)]
+    scenarios: Vec<ScenarioArg>,
+    #[command(flatten)]
+    scenario_args: ScenarioArgs,
+    /// Write every N-th step to trace.csv (1 = every step).
+    #[arg(long, default_value_t = 1)]
+    trace_every: usize,
+    /// Skip the plots.
+    #[arg(long)]
+    no_plots: bool,
+    /// No progress bars or human report.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Print the summaries as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Scenario(s) to run.
+    #[arg(required = true, value_enum)]
+    scenarios: Vec<ScenarioArg>,
+    #[command(flatten)]
+    source: Source,
+    #[command(flatten)]
+    remote: RemoteArgs,
+    /// Output directory.
+    #[arg(long, default_value = "dsas-out")]
+    out: PathBuf,
+    #[command(flatten)]
+    scenario_args: ScenarioArgs,
+    /// Use this gain set (JSON of `dsas synth --json`) instead of the scenario's own.
+    #[arg(long, value_name = "FILE")]
+    gain_set: Option<PathBuf>,
+    /// Local gain-set cache directory (default OUT/gain-sets; not used with --server).
+    #[arg(long, value_name = "DIR", env = "DSAS_CACHE")]
+    cache: Option<PathBuf>,
     /// Write every N-th step to trace.csv (1 = every step).
     #[arg(long, default_value_t = 1)]
     trace_every: usize,
@@ -154,11 +286,14 @@ impl From<String> for Failure {
     }
 }
 
-fn not_yet(what: &str) -> Failure {
-    Failure::Other(format!(
-        "{what} is not yet available: the dsas.v1 gRPC client lands with the server's proto; \
-         use --local (in-process control) for now"
-    ))
+impl From<RemoteError> for Failure {
+    fn from(e: RemoteError) -> Self {
+        if e.is_infeasible() {
+            Failure::Infeasible(e.to_string())
+        } else {
+            Failure::Other(e.to_string())
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -166,15 +301,16 @@ fn main() -> ExitCode {
     let res = match cli.command {
         Command::Synth {
             source,
+            remote,
             vehicle,
             problem,
             json,
             out,
-        } => cmd_synth(source, vehicle, problem, json, out),
+        } => cmd_synth(source, remote, vehicle, problem, json, out),
         Command::Run(a) => cmd_run(a),
-        Command::Fleet { .. } => Err(not_yet("dsas fleet")),
-        Command::Demo { .. } => Err(not_yet("dsas demo")),
-        Command::Bench { .. } => Err(not_yet("dsas bench (remote step benchmarks)")),
+        Command::Fleet(a) => cmd_fleet(a),
+        Command::Demo(a) => cmd_demo(a),
+        Command::Bench { .. } => Err(Failure::Other("dsas bench: not yet available".into())),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,
@@ -191,14 +327,12 @@ fn main() -> ExitCode {
 
 fn cmd_synth(
     source: Source,
+    remote: RemoteArgs,
     vehicle: Option<PathBuf>,
     problem: Option<PathBuf>,
     json: bool,
     out: Option<PathBuf>,
 ) -> Result<(), Failure> {
-    if source.server.is_some() {
-        return Err(not_yet("--server"));
-    }
     let problem: Problem = match (problem, vehicle) {
         (Some(p), _) => synth::read_json(&p, "problem")?,
         (None, Some(v)) => Problem {
@@ -207,13 +341,38 @@ fn cmd_synth(
         },
         (None, None) => Problem::default(),
     };
-    let pb = spinner(json, "synthesising (Theorem 1, Clarabel)");
-    let res = synth::synthesize_with_id(&problem);
-    pb.finish_and_clear();
-    let g = match res {
-        Ok(g) => g,
-        Err(e @ ControlError::Infeasible { .. }) => return Err(Failure::Infeasible(e.to_string())),
-        Err(e) => return Err(Failure::Other(e.to_string())),
+    let g = match &source.server {
+        Some(url) => {
+            let mut r = Remote::new(remote.config(url)?)?;
+            let pb = spinner(json, "Synthesize (the server's store or a synthesis there)");
+            let res = r.synthesize(&problem);
+            pb.finish_and_clear();
+            let (g, cached) = res?;
+            if !json {
+                eprintln!(
+                    "{}: {}",
+                    r.url(),
+                    if cached {
+                        "from the server's store"
+                    } else {
+                        "synthesised by the server"
+                    }
+                );
+            }
+            g
+        }
+        None => {
+            let pb = spinner(json, "synthesising (Theorem 1, Clarabel)");
+            let res = synth::synthesize_with_id(&problem);
+            pb.finish_and_clear();
+            match res {
+                Ok(g) => g,
+                Err(e @ ControlError::Infeasible { .. }) => {
+                    return Err(Failure::Infeasible(e.to_string()))
+                }
+                Err(e) => return Err(Failure::Other(e.to_string())),
+            }
+        }
     };
     let text = serde_json::to_string_pretty(&g).map_err(|e| e.to_string())?;
     if let Some(p) = out {
@@ -227,22 +386,9 @@ fn cmd_synth(
     Ok(())
 }
 
-fn spinner(quiet: bool, msg: &str) -> indicatif::ProgressBar {
-    if quiet {
-        return indicatif::ProgressBar::hidden();
-    }
-    let pb = indicatif::ProgressBar::new_spinner();
-    pb.set_message(msg.to_string());
-    pb.enable_steady_tick(std::time::Duration::from_millis(120));
-    pb
-}
-
-fn cmd_run(a: RunArgs) -> Result<(), Failure> {
-    if a.source.server.is_some() {
-        return Err(not_yet("--server"));
-    }
+fn kinds_of(args: &[ScenarioArg]) -> Vec<ScenarioKind> {
     let mut kinds: Vec<ScenarioKind> = Vec::new();
-    for s in &a.scenarios {
+    for s in args {
         let add: &[ScenarioKind] = match s {
             ScenarioArg::WindGust => &[ScenarioKind::WindGust],
             ScenarioArg::AssistanceLevels => &[ScenarioKind::AssistanceLevels],
@@ -256,22 +402,31 @@ fn cmd_run(a: RunArgs) -> Result<(), Failure> {
             }
         }
     }
-    let opts = Options {
-        road_file: a.road.clone(),
-        dt_s: a.dt,
-        duration_s: a.duration,
-        wind_n: a.wind,
-        speed_mps: a.speed,
-        linear_driver: a.linear_driver,
-        max_driver_torque_nm: a.driver_max_torque,
-        engagement: a.engagement,
-        lateral_accel_mps2: a.lateral_accel,
+    kinds
+}
+
+fn print_summaries_json(summaries: &[dsas_client::report::Summary]) -> Result<(), Failure> {
+    let v = if summaries.len() == 1 {
+        serde_json::to_string_pretty(&summaries[0])
+    } else {
+        serde_json::to_string_pretty(&summaries)
     };
+    println!("{}", v.map_err(|e| e.to_string())?);
+    Ok(())
+}
+
+fn cmd_run(a: RunArgs) -> Result<(), Failure> {
+    let kinds = kinds_of(&a.scenarios);
+    let opts = a.scenario_args.options()?;
     // Build every scenario first, so that a bad option fails before any long computation.
     let scns = kinds
         .iter()
         .map(|&k| scenario::build(k, &opts))
         .collect::<Result<Vec<_>, _>>()?;
+    let remote_cfg = match &a.source.server {
+        Some(url) => Some(a.remote.config(url)?),
+        None => None,
+    };
     let cache = a.cache.clone().unwrap_or_else(|| a.out.join("gain-sets"));
     let explicit = a
         .gain_set
@@ -301,6 +456,7 @@ fn cmd_run(a: RunArgs) -> Result<(), Failure> {
                 }
                 r
             }
+            None if remote_cfg.is_some() => dsas_control::GainSet::default(),
             None => {
                 let pb = spinner(quiet, "gain set: cache or synthesis (Theorem 1)");
                 let res = synth::obtain(&scn.problem, Some(&cache));
@@ -317,20 +473,138 @@ fn cmd_run(a: RunArgs) -> Result<(), Failure> {
                 }
             }
         };
-        let mut ctl = LocalController::new(&g);
-        let r = run_scenario(scn, &g, &mut ctl, Some(&out), quiet)?;
+        let r = match &remote_cfg {
+            None => {
+                let mut ctl = LocalController::new(&g);
+                run_paced(scn, &g, &mut ctl, a.scenario_args.realtime, &out, quiet)?
+            }
+            Some(cfg) => {
+                // The server computes the control, so it must hold the gain set: ask it for the
+                // problem's (its store, or a synthesis there); a --gain-set names the problem.
+                let problem = if explicit.is_some() {
+                    g.problem.clone()
+                } else {
+                    scn.problem.clone()
+                };
+                let mut remote = Remote::new(cfg.clone())?;
+                let pb = spinner(
+                    quiet,
+                    "Synthesize (the server's store or a synthesis there)",
+                );
+                let res = remote.synthesize(&problem);
+                pb.finish_and_clear();
+                let (g, cached) = res?;
+                if !quiet {
+                    eprintln!(
+                        "gain set {} ({})",
+                        &g.id[..16],
+                        if cached {
+                            "the server's store"
+                        } else {
+                            "synthesised by the server"
+                        }
+                    );
+                }
+                let mut ctl = remote.controller(&g);
+                run_paced(scn, &g, &mut ctl, a.scenario_args.realtime, &out, quiet)?
+            }
+        };
         if !quiet {
             print!("{}", describe(&r.summary, Some(&out.dir.join(&scn.name))));
         }
         summaries.push(r.summary);
     }
     if a.json {
-        let v = if summaries.len() == 1 {
-            serde_json::to_string_pretty(&summaries[0])
-        } else {
-            serde_json::to_string_pretty(&summaries)
-        };
-        println!("{}", v.map_err(|e| e.to_string())?);
+        print_summaries_json(&summaries)?;
+    }
+    Ok(())
+}
+
+fn run_paced(
+    scn: &scenario::Scenario,
+    g: &dsas_control::GainSet,
+    ctl: &mut dyn Controller,
+    realtime: Option<f64>,
+    out: &Output,
+    quiet: bool,
+) -> Result<dsas_client::run::RunResult, Failure> {
+    Ok(match realtime {
+        Some(f) => {
+            let mut p = Paced::new(ctl, f);
+            run_scenario(scn, g, &mut p, Some(out), quiet)?
+        }
+        None => run_scenario(scn, g, ctl, Some(out), quiet)?,
+    })
+}
+
+fn cmd_fleet(a: FleetArgs) -> Result<(), Failure> {
+    let opts = FleetOptions {
+        remote: a.remote.config(&a.server)?,
+        clients: a.clients,
+        scenario: match kinds_of(&[a.scenario]).as_slice() {
+            [k] => *k,
+            _ => {
+                return Err(Failure::Other(
+                    "--scenario: one scenario (paper is three; run three fleets)".into(),
+                ))
+            }
+        },
+        scenario_options: a.scenario_args.options()?,
+        vehicles: a.vehicles,
+        realtime: a.scenario_args.realtime,
+        out: a.out.clone(),
+        metrics_url: a.metrics.clone(),
+    };
+    let pb = spinner(
+        a.quiet || a.json,
+        &format!("{} simulators against {}", a.clients, a.server),
+    );
+    let res = fleet::run_fleet(&opts);
+    pb.finish_and_clear();
+    let r = res?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?
+        );
+    } else if !a.quiet {
+        print!("{}", fleet::describe(&r));
+    }
+    if r.failed_clients > 0 {
+        return Err(Failure::Other(format!(
+            "{} of {} clients failed",
+            r.failed_clients, r.clients
+        )));
+    }
+    Ok(())
+}
+
+fn cmd_demo(a: DemoArgs) -> Result<(), Failure> {
+    let scenarios = if a.scenarios.is_empty() {
+        ScenarioKind::PAPER.to_vec()
+    } else {
+        kinds_of(&a.scenarios)
+    };
+    let opts = DemoOptions {
+        out: a.out.clone(),
+        store: a.store.clone(),
+        scenarios,
+        scenario_options: a.scenario_args.options()?,
+        plots: !a.no_plots,
+        trace_every: a.trace_every.max(1),
+        realtime: a.scenario_args.realtime,
+        quiet: a.quiet || a.json,
+    };
+    let r = run_demo(&opts)?;
+    if a.json {
+        print_summaries_json(&r.summaries)?;
+    } else if !a.quiet {
+        println!(
+            "dsas demo: {} scenarios through dsas-server's Step stream at {}; plots, traces and summaries in {}/",
+            r.summaries.len(),
+            r.server,
+            a.out.display()
+        );
     }
     Ok(())
 }

@@ -39,6 +39,17 @@ pub fn progress(len: u64, msg: &str, quiet: bool) -> ProgressBar {
     pb
 }
 
+/// A spinner with `msg`, hidden when `quiet`.
+pub fn spinner(quiet: bool, msg: &str) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new_spinner();
+    pb.set_message(msg.to_string());
+    pb.enable_steady_tick(std::time::Duration::from_millis(120));
+    pb
+}
+
 /// Simulate `scn` against `controller` (whose law is `g`'s) and, with `out`, write its files.
 pub fn run_scenario(
     scn: &Scenario,
@@ -121,8 +132,10 @@ pub fn describe(s: &Summary, dir: Option<&Path>) -> String {
     if s.controller_outage_steps > 0 {
         let _ = writeln!(
             o,
-            "  controller unavailable on {} steps (T_c = 0 applied): {}",
+            "  CONTROLLER UNAVAILABLE on {} steps ({:.3} s, T_c = 0: driver only), {} reconnect(s); first: {}",
             s.controller_outage_steps,
+            s.controller_outage_s,
+            s.controller_reconnects,
             s.first_controller_outage.as_deref().unwrap_or("")
         );
     }

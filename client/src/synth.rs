@@ -51,20 +51,11 @@ pub fn load_gain_set(path: &Path) -> Result<GainSet, String> {
     Ok(g)
 }
 
-/// The same gain set with another driver-activity normalisation (`T_d,max`, `sigma_1..3` of (11)).
-///
-/// These numbers enter only the law's `theta_d`, not Theorem 1 (whose data are the vertex models, built
-/// from the vehicle, `K_d1`, `K_d2` and the design spec): the certificate holds for every `mu` in the
-/// premise box, whatever maps `theta_d` to it. So the retargeted gain set is exactly what a synthesis of
-/// the new problem returns, without the solve; its id is that problem's. Any other difference is refused.
+/// The same gain set with another driver-activity normalisation (`T_d,max`, `sigma_1..3` of (11)), with
+/// the new problem's id: exactly what a synthesis of that problem returns, without the solve (see
+/// `dsas_control::retarget`). Any other difference is refused.
 pub fn retarget_activity(g: &GainSet, driver: &DriverParams) -> Result<GainSet, String> {
-    let d = &g.problem.driver;
-    if d.k_d1_nm_per_rad != driver.k_d1_nm_per_rad || d.k_d2_nm_per_rad != driver.k_d2_nm_per_rad {
-        return Err("the driver-model gains K_d1, K_d2 enter Theorem 1: synthesise instead".into());
-    }
-    let mut out = g.clone();
-    out.problem.driver = *driver;
-    dsas_control::validate::validate(&out.problem).map_err(|e| e.to_string())?;
+    let mut out = dsas_control::retarget::with_activity(g, driver).map_err(|e| e.to_string())?;
     out.id = gain_set_id(&out.problem);
     Ok(out)
 }

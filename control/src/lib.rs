@@ -14,6 +14,7 @@
 //! | [`verify`] | independent check of (17)-(21), (16), frozen-loop stability |
 //! | [`synthesis`] | `tau_1` search, wind capacity, the gain set |
 //! | [`law`] | (8), (15), `sat` |
+//! | [`retarget`] | the law-only parameters of (11) |
 
 pub mod activity;
 pub mod canonical;
@@ -24,6 +25,7 @@ pub mod law;
 pub mod lmi;
 pub mod params;
 pub mod polytope;
+pub mod retarget;
 pub mod svec;
 pub mod synthesis;
 pub mod theorem1;

@@ -5,6 +5,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use dsas_control::canonical::canonical_bytes;
+use dsas_control::retarget::{theorem_problem, with_activity};
 use dsas_control::validate::validate;
 use dsas_control::{PdcLaw, Problem, ALGORITHM_VERSION};
 use dsas_gain_store::{GainSetId, GainStore, RecordKey};
@@ -199,8 +200,46 @@ impl Core {
         .await
     }
 
+    /// The stored gain set `id`, treating a corrupt or undecodable record as absent (it is logged, and
+    /// the next put replaces it).
+    async fn lookup_usable(&self, id: GainSetId) -> Result<Option<pb::GainSet>, ServiceError> {
+        match self.lookup(id).await {
+            Err(e) if e.code() == tonic::Code::DataLoss => {
+                warn!(gain_set_id = %id, error = %e, "stored gain set unusable; synthesising again");
+                Ok(None)
+            }
+            r => r,
+        }
+    }
+
+    /// The gain set of `problem` (id `id`) from `base`, the stored solution of its Theorem 1 problem
+    /// (`dsas_control::retarget`: they differ only in the law's activity parameters); stored under `id`.
+    async fn store_variant(
+        &self,
+        base: &pb::GainSet,
+        problem: &Problem,
+        id: GainSetId,
+    ) -> Result<Arc<pb::GainSet>, ServiceError> {
+        let g0 = gain_set_from_pb(base).map_err(|e| ServiceError::Undecodable {
+            id: base.id.clone(),
+            reason: e.to_string(),
+        })?;
+        let mut g = with_activity(&g0, &problem.driver)?;
+        g.id = id.to_hex();
+        let g = gain_set_to_pb(&g);
+        let store = self.store().await?;
+        let bytes = g.encode_to_vec();
+        Self::blocking(move || Ok(store.put(&id, &bytes)?)).await?;
+        info!(gain_set_id = %id, from = %base.id, "gain set derived from its Theorem 1 twin (activity parameters only)");
+        Ok(Arc::new(g))
+    }
+
     /// `Synthesize`: validate, answer a hit from the store, otherwise join or start the one synthesis
-    /// of this problem. Returns the gain set and whether it was cached.
+    /// of this problem. Returns the gain set and whether it was cached (no synthesis ran for it).
+    ///
+    /// The flight is keyed by the Theorem 1 problem ([`theorem_problem`]): problems that differ only in
+    /// the law's activity parameters (`T_d,max`, `sigma_1..3` of (11)) share one synthesis, and each
+    /// gets its own gain set (its own id) derived from that solution.
     pub async fn synthesize(
         self: &Arc<Self>,
         req: &pb::SynthesizeRequest,
@@ -209,21 +248,32 @@ impl Core {
         let problem = problem_from_request(req)?;
         validate(&problem)?;
         let id = GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(&problem));
-
-        match self.lookup(id).await {
-            Ok(Some(g)) => {
+        if let Some(g) = self.lookup_usable(id).await? {
+            self.metrics.gain_cache_hits.inc();
+            return Ok((Arc::new(g), true));
+        }
+        let base_problem = theorem_problem(&problem);
+        let base_id = GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(&base_problem));
+        if base_id != id {
+            if let Some(g0) = self.lookup_usable(base_id).await? {
                 self.metrics.gain_cache_hits.inc();
-                return Ok((Arc::new(g), true));
+                return Ok((self.store_variant(&g0, &problem, id).await?, true));
             }
-            Ok(None) => {}
-            // A corrupt or undecodable record is reported and synthesised anew (the put replaces it).
-            Err(e) if e.code() == tonic::Code::DataLoss => {
-                warn!(gain_set_id = %id, error = %e, "stored gain set unusable; synthesising again");
-            }
-            Err(e) => return Err(e),
         }
         self.metrics.gain_cache_misses.inc();
+        let (g0, cached) = self.flight(base_id, base_problem).await?;
+        if base_id == id {
+            return Ok((g0, cached));
+        }
+        Ok((self.store_variant(&g0, &problem, id).await?, cached))
+    }
 
+    /// Join or start the one synthesis of `problem` (id `id`).
+    async fn flight(
+        self: &Arc<Self>,
+        id: GainSetId,
+        problem: Problem,
+    ) -> Result<(Arc<pb::GainSet>, bool), ServiceError> {
         let mut rx = {
             let mut flights = self
                 .flights

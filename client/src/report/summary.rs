@@ -103,8 +103,13 @@ pub struct Summary {
     pub max_lyapunov: f64,
     pub outside_invariant_set_fraction: f64,
     pub saturated_fraction: f64,
+    /// Steps on which the control source gave no output and `T_c = 0` (driver only) was applied.
     pub controller_outage_steps: u64,
+    /// The same in simulated seconds.
+    pub controller_outage_s: f64,
     pub first_controller_outage: Option<String>,
+    /// Times the control source was re-established after a loss (a remote server's stream re-opened).
+    pub controller_reconnects: u64,
     pub law_fault_steps: u64,
     pub phases: Vec<PhaseSummary>,
     pub notes: Vec<String>,
@@ -188,7 +193,9 @@ pub fn summarize(scn: &Scenario, g: &GainSet, stats: &RunStats, trace: &[Sample]
         outside_invariant_set_fraction: outside as f64 / n,
         saturated_fraction: trace.iter().filter(|s| s.saturated).count() as f64 / n,
         controller_outage_steps: stats.outage_steps,
+        controller_outage_s: stats.outage_steps as f64 * scn.config.dt_s,
         first_controller_outage: stats.first_outage.clone(),
+        controller_reconnects: stats.reconnects,
         law_fault_steps: stats.fault_steps,
         phases: scn
             .phases

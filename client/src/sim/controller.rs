@@ -1,6 +1,6 @@
 //! Where the assistance torque comes from. The simulator owns the clock and calls the controller once per
 //! step with the sequence number and time; a local controller evaluates the PDC law in-process, a remote one
-//! (to come with the `dsas.v1` proto) sends the same sample over the server's `Step` stream. The local law
+//! ([`crate::remote::RemoteController`]) sends the same sample over the server's `Step` stream. The local law
 //! is exactly what the server's `Step` computes, so a local run is the reference for a remote one.
 
 use dsas_control::{GainSet, LawInput, LawOutput, PdcLaw};
@@ -15,6 +15,10 @@ pub trait Controller {
     fn describe(&self) -> String;
     /// The law's output for sample `seq` at time `t`.
     fn step(&mut self, seq: u64, t: f64, input: &LawInput) -> Result<LawOutput, Unavailable>;
+    /// How many times the control source was re-established after a loss (0 for in-process sources).
+    fn reconnects(&self) -> u64 {
+        0
+    }
 }
 
 /// The PDC law of one gain set, evaluated in-process.
@@ -56,5 +60,19 @@ impl Controller for NoAssistance {
             in_invariant_set: true,
             ..Default::default()
         })
+    }
+}
+
+impl<C: Controller + ?Sized> Controller for &mut C {
+    fn describe(&self) -> String {
+        (**self).describe()
+    }
+
+    fn step(&mut self, seq: u64, t: f64, input: &LawInput) -> Result<LawOutput, Unavailable> {
+        (**self).step(seq, t, input)
+    }
+
+    fn reconnects(&self) -> u64 {
+        (**self).reconnects()
     }
 }

@@ -114,6 +114,8 @@ pub struct RunStats {
     /// Steps with no controller output (T_c = 0 applied) and the first reason.
     pub outage_steps: u64,
     pub first_outage: Option<String>,
+    /// Times the control source was re-established after a loss.
+    pub reconnects: u64,
     /// Steps on which the law's safety stage zeroed the assistance.
     pub fault_steps: u64,
     pub wall_seconds: f64,
@@ -278,6 +280,7 @@ pub fn run(
         }
     }
     stats.steps = steps;
+    stats.reconnects = controller.reconnects();
     stats.wall_seconds = t0.elapsed().as_secs_f64();
     stats
 }

@@ -1,0 +1,497 @@
+//! The server as the control source: `Synthesize` over gRPC, then one `Step` stream per simulator in
+//! lockstep (send sample `seq`, wait for its reply, integrate, send the next). The client owns the clock:
+//! every message carries `seq` and `t`.
+//!
+//! Failure: when the stream breaks, a reply is late (`step_timeout`) or the server cannot be reached, the
+//! sample is [`Unavailable`] and the simulator applies `T_c = 0` (driver only). The controller then
+//! reconnects with exponential backoff (wall clock), so a run outlives a server restart; each re-opened
+//! stream is counted in [`Controller::reconnects`].
+//!
+//! Every controller owns a current-thread tokio runtime: the simulator is synchronous, and driving the
+//! connection from the simulator's own thread keeps a lockstep round trip free of cross-thread wake-ups.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use dsas_control::law::Fault;
+use dsas_control::{GainSet, LawInput, LawOutput, Problem};
+use dsas_proto::v1 as pb;
+use dsas_proto::v1::shared_control_client::SharedControlClient;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::metadata::MetadataValue;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use tonic::{Code, Request, Status, Streaming};
+
+use crate::sim::controller::{Controller, Unavailable};
+
+/// How to reach the server and how patient to be.
+#[derive(Debug, Clone)]
+pub struct RemoteConfig {
+    /// `http://host:port`, or `https://...` with `tls_ca`.
+    pub url: String,
+    /// Sent as `authorization: Bearer TOKEN`.
+    pub auth_token: Option<String>,
+    /// PEM CA certificate for `https://` URLs.
+    pub tls_ca: Option<PathBuf>,
+    /// TLS server name (default: the URL's host).
+    pub tls_domain: Option<String>,
+    /// Connecting and opening a stream.
+    pub connect_timeout: Duration,
+    /// One lockstep round trip; a later reply counts as an outage and the stream is re-opened.
+    pub step_timeout: Duration,
+    /// First reconnection delay; doubles up to `backoff_max`.
+    pub backoff_min: Duration,
+    pub backoff_max: Duration,
+}
+
+impl RemoteConfig {
+    pub fn new(url: impl Into<String>) -> Self {
+        Self {
+            url: url.into(),
+            auth_token: None,
+            tls_ca: None,
+            tls_domain: None,
+            connect_timeout: Duration::from_secs(2),
+            step_timeout: Duration::from_secs(1),
+            backoff_min: Duration::from_millis(100),
+            backoff_max: Duration::from_secs(2),
+        }
+    }
+}
+
+/// Why a remote call failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RemoteError {
+    #[error("{0}")]
+    Config(String),
+    #[error("cannot reach {url}: {reason}")]
+    Connect { url: String, reason: String },
+    /// The server answered with a status (the gRPC code and message).
+    #[error("{}: {}", .0.code(), .0.message())]
+    Status(Status),
+    #[error("the server's gain set does not decode: {0}")]
+    Decode(String),
+    #[error("timed out after {0:?}")]
+    Timeout(Duration),
+}
+
+impl RemoteError {
+    /// The design is infeasible (FAILED_PRECONDITION).
+    pub fn is_infeasible(&self) -> bool {
+        matches!(self, RemoteError::Status(s) if s.code() == Code::FailedPrecondition)
+    }
+}
+
+/// A connection to one server on its own current-thread runtime.
+pub struct Remote {
+    cfg: RemoteConfig,
+    endpoint: Endpoint,
+    auth: Option<MetadataValue<tonic::metadata::Ascii>>,
+    rt: tokio::runtime::Runtime,
+    channel: Option<Channel>,
+}
+
+impl Remote {
+    pub fn new(cfg: RemoteConfig) -> Result<Self, RemoteError> {
+        let url = cfg.url.trim().to_string();
+        if !(url.starts_with("http://") || url.starts_with("https://")) {
+            return Err(RemoteError::Config(format!(
+                "--server {url:?}: expected http://HOST:PORT or https://HOST:PORT"
+            )));
+        }
+        let mut endpoint = Endpoint::from_shared(url.clone())
+            .map_err(|e| RemoteError::Config(format!("--server {url:?}: {e}")))?
+            .connect_timeout(cfg.connect_timeout)
+            .tcp_nodelay(true);
+        if url.starts_with("https://") {
+            let mut tls = ClientTlsConfig::new();
+            if let Some(ca) = &cfg.tls_ca {
+                let pem = std::fs::read(ca)
+                    .map_err(|e| RemoteError::Config(format!("--tls-ca {}: {e}", ca.display())))?;
+                tls = tls.ca_certificate(Certificate::from_pem(pem));
+            } else {
+                return Err(RemoteError::Config(
+                    "--server https://...: give the server's CA certificate with --tls-ca".into(),
+                ));
+            }
+            if let Some(d) = &cfg.tls_domain {
+                tls = tls.domain_name(d.clone());
+            }
+            endpoint = endpoint
+                .tls_config(tls)
+                .map_err(|e| RemoteError::Config(format!("TLS: {e}")))?;
+        }
+        let auth = match &cfg.auth_token {
+            Some(t) => Some(
+                format!("Bearer {t}")
+                    .parse()
+                    .map_err(|_| RemoteError::Config("--auth-token: not valid ASCII".into()))?,
+            ),
+            None => None,
+        };
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| RemoteError::Config(format!("cannot start a runtime: {e}")))?;
+        Ok(Self {
+            cfg: RemoteConfig { url, ..cfg },
+            endpoint,
+            auth,
+            rt,
+            channel: None,
+        })
+    }
+
+    pub fn url(&self) -> &str {
+        &self.cfg.url
+    }
+
+    fn request<T>(&self, msg: T) -> Request<T> {
+        let mut r = Request::new(msg);
+        if let Some(a) = &self.auth {
+            r.metadata_mut().insert("authorization", a.clone());
+        }
+        r
+    }
+
+    fn client(&mut self) -> Result<SharedControlClient<Channel>, RemoteError> {
+        if self.channel.is_none() {
+            let ep = self.endpoint.clone();
+            let timeout = self.cfg.connect_timeout;
+            let ch = self
+                .rt
+                .block_on(async { tokio::time::timeout(timeout, ep.connect()).await })
+                .map_err(|_| RemoteError::Timeout(timeout))?
+                .map_err(|e| RemoteError::Connect {
+                    url: self.cfg.url.clone(),
+                    reason: transport_reason(&e),
+                })?;
+            self.channel = Some(ch);
+        }
+        let ch = self.channel.clone().expect("channel just set");
+        Ok(SharedControlClient::new(ch)
+            .max_decoding_message_size(64 * 1024 * 1024)
+            .max_encoding_message_size(64 * 1024 * 1024))
+    }
+
+    /// `Synthesize` the gain set of `problem` (the server's cache or a synthesis there). Returns the gain
+    /// set (with the server's id) and whether the server had it stored already.
+    pub fn synthesize(&mut self, problem: &Problem) -> Result<(GainSet, bool), RemoteError> {
+        let mut c = self.client()?;
+        let req = self.request(dsas_server::convert::problem_to_request(problem));
+        let res = self.rt.block_on(c.synthesize(req));
+        let resp = match res {
+            Ok(r) => r.into_inner(),
+            Err(s) => {
+                self.drop_channel_on(&s);
+                return Err(RemoteError::Status(s));
+            }
+        };
+        let g = resp
+            .gain_set
+            .ok_or_else(|| RemoteError::Decode("SynthesizeResponse without gain_set".into()))?;
+        let g = dsas_server::convert::gain_set_from_pb(&g)
+            .map_err(|e| RemoteError::Decode(e.to_string()))?;
+        Ok((g, resp.cached))
+    }
+
+    /// `GetGainSet` by id.
+    pub fn get_gain_set(&mut self, id: &str) -> Result<GainSet, RemoteError> {
+        let mut c = self.client()?;
+        let req = self.request(pb::GetGainSetRequest { id: id.to_string() });
+        let g = match self.rt.block_on(c.get_gain_set(req)) {
+            Ok(r) => r.into_inner(),
+            Err(s) => {
+                self.drop_channel_on(&s);
+                return Err(RemoteError::Status(s));
+            }
+        };
+        dsas_server::convert::gain_set_from_pb(&g).map_err(|e| RemoteError::Decode(e.to_string()))
+    }
+
+    fn drop_channel_on(&mut self, s: &Status) {
+        if matches!(
+            s.code(),
+            Code::Unavailable | Code::Unknown | Code::Internal | Code::Cancelled
+        ) {
+            self.channel = None;
+        }
+    }
+
+    /// The `Step` controller of gain set `g` on this connection.
+    pub fn controller(self, g: &GainSet) -> RemoteController {
+        RemoteController {
+            gain_set_id: g.id.clone(),
+            remote: self,
+            stream: None,
+            next_attempt: None,
+            delay: Duration::ZERO,
+            streams_opened: 0,
+            latencies: None,
+        }
+    }
+}
+
+fn transport_reason(e: &tonic::transport::Error) -> String {
+    use std::error::Error as _;
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(c) = src {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        src = c.source();
+    }
+    s
+}
+
+struct StepStream {
+    tx: mpsc::Sender<pb::StepRequest>,
+    rx: Streaming<pb::StepResponse>,
+}
+
+/// One simulator's `Step` stream, in lockstep.
+pub struct RemoteController {
+    remote: Remote,
+    gain_set_id: String,
+    stream: Option<StepStream>,
+    /// While disconnected: not before this instant.
+    next_attempt: Option<Instant>,
+    delay: Duration,
+    streams_opened: u64,
+    /// Round-trip times, ns (when recording).
+    latencies: Option<Vec<u32>>,
+}
+
+const FAULTS: [Fault; 6] = [
+    Fault::NonFiniteState,
+    Fault::NonFiniteSpeed,
+    Fault::NonFiniteDriverTorque,
+    Fault::NonFiniteDriverState,
+    Fault::SpeedOutOfRange,
+    Fault::DriverStateOutOfRange,
+];
+
+impl RemoteController {
+    /// Record every successful round trip's duration (for `dsas fleet`).
+    pub fn record_latencies(&mut self, capacity: usize) {
+        self.latencies = Some(Vec::with_capacity(capacity));
+    }
+
+    pub fn take_latencies(&mut self) -> Vec<u32> {
+        self.latencies.take().unwrap_or_default()
+    }
+
+    fn request(&self, seq: u64, t: f64, input: &LawInput, first: bool) -> pb::StepRequest {
+        let s = &input.state;
+        pb::StepRequest {
+            gain_set_id: if first {
+                self.gain_set_id.clone()
+            } else {
+                String::new()
+            },
+            seq,
+            t,
+            state: Some(pb::VehicleState {
+                v_y: s[0],
+                r: s[1],
+                psi_l: s[2],
+                y_l: s[3],
+                delta: s[4],
+                delta_dot: s[5],
+            }),
+            v_x: input.v_x,
+            driver_torque: input.driver_torque,
+            driver_state: input.driver_state,
+        }
+    }
+
+    fn lost(&mut self, why: String) -> Unavailable {
+        self.stream = None;
+        self.remote.channel = None;
+        self.delay = if self.delay.is_zero() {
+            self.remote.cfg.backoff_min
+        } else {
+            (self.delay * 2).min(self.remote.cfg.backoff_max)
+        };
+        self.next_attempt = Some(Instant::now() + self.delay);
+        Unavailable(why)
+    }
+
+    /// Open a stream and send `first` on it; returns the stream and the first reply.
+    fn open(&mut self, first: pb::StepRequest) -> Result<(StepStream, pb::StepResponse), String> {
+        let mut client = self.remote.client().map_err(|e| e.to_string())?;
+        let (tx, rx) = mpsc::channel(4);
+        let req = self.remote.request(ReceiverStream::new(rx));
+        let timeout = self.remote.cfg.connect_timeout + self.remote.cfg.step_timeout;
+        let fut = async move {
+            tx.send(first)
+                .await
+                .map_err(|_| "stream closed".to_string())?;
+            let mut inbound = client
+                .step(req)
+                .await
+                .map_err(|s| format!("{}: {}", s.code(), s.message()))?
+                .into_inner();
+            match inbound.message().await {
+                Ok(Some(r)) => Ok((StepStream { tx, rx: inbound }, r)),
+                Ok(None) => Err("the server ended the stream".to_string()),
+                Err(s) => Err(format!("{}: {}", s.code(), s.message())),
+            }
+        };
+        match self
+            .remote
+            .rt
+            .block_on(async { tokio::time::timeout(timeout, fut).await })
+        {
+            Ok(r) => r,
+            Err(_) => Err(format!("no reply within {timeout:?}")),
+        }
+    }
+
+    fn exchange(&mut self, req: pb::StepRequest) -> Result<pb::StepResponse, String> {
+        let timeout = self.remote.cfg.step_timeout;
+        let s = self.stream.as_mut().expect("connected");
+        let fut = async {
+            s.tx.send(req)
+                .await
+                .map_err(|_| "the stream closed".to_string())?;
+            match s.rx.message().await {
+                Ok(Some(r)) => Ok(r),
+                Ok(None) => Err("the server ended the stream".to_string()),
+                Err(st) => Err(format!("{}: {}", st.code(), st.message())),
+            }
+        };
+        match self
+            .remote
+            .rt
+            .block_on(async { tokio::time::timeout(timeout, fut).await })
+        {
+            Ok(r) => r,
+            Err(_) => Err(format!("no reply within {timeout:?}")),
+        }
+    }
+
+    fn output(resp: &pb::StepResponse) -> Result<LawOutput, String> {
+        let memberships: [f64; 8] = resp
+            .memberships
+            .as_slice()
+            .try_into()
+            .map_err(|_| format!("{} memberships, expected 8", resp.memberships.len()))?;
+        let fault = if resp.fault.is_empty() {
+            None
+        } else {
+            match FAULTS.iter().find(|f| f.as_str() == resp.fault) {
+                Some(f) => Some(*f),
+                None => return Err(format!("server fault: {}", resp.fault)),
+            }
+        };
+        Ok(LawOutput {
+            assist_torque: resp.assist_torque,
+            u: resp.u,
+            u_sat: resp.u_sat,
+            saturated: resp.saturated,
+            mu: resp.mu,
+            theta_d: resp.theta_d,
+            memberships,
+            lyapunov: resp.lyapunov,
+            in_invariant_set: resp.in_invariant_set,
+            fault,
+        })
+    }
+}
+
+impl Controller for RemoteController {
+    fn describe(&self) -> String {
+        self.remote.url().to_string()
+    }
+
+    fn reconnects(&self) -> u64 {
+        self.streams_opened.saturating_sub(1)
+    }
+
+    fn step(&mut self, seq: u64, t: f64, input: &LawInput) -> Result<LawOutput, Unavailable> {
+        let started = Instant::now();
+        let resp = if self.stream.is_none() {
+            if let Some(at) = self.next_attempt {
+                if started < at {
+                    return Err(Unavailable(format!(
+                        "{}: disconnected, next attempt in {:.0} ms",
+                        self.remote.url(),
+                        (at - started).as_secs_f64() * 1e3
+                    )));
+                }
+            }
+            let req = self.request(seq, t, input, true);
+            match self.open(req) {
+                Ok((s, r)) => {
+                    self.stream = Some(s);
+                    self.streams_opened += 1;
+                    self.delay = Duration::ZERO;
+                    self.next_attempt = None;
+                    r
+                }
+                Err(e) => return Err(self.lost(format!("{}: {e}", self.remote.url()))),
+            }
+        } else {
+            let req = self.request(seq, t, input, false);
+            match self.exchange(req) {
+                Ok(r) => r,
+                Err(e) => return Err(self.lost(format!("{}: {e}", self.remote.url()))),
+            }
+        };
+        if resp.seq != seq {
+            return Err(self.lost(format!(
+                "{}: reply for seq {} to seq {seq}",
+                self.remote.url(),
+                resp.seq
+            )));
+        }
+        if let Some(l) = self.latencies.as_mut() {
+            l.push(started.elapsed().as_nanos().min(u32::MAX as u128) as u32);
+        }
+        Self::output(&resp).map_err(Unavailable)
+    }
+}
+
+/// Paces a controller at `factor` times wall-clock speed: sample `t` is not sent before
+/// `start + t / factor`. The trace does not depend on it; only when things happen in wall time does.
+pub struct Paced<C> {
+    inner: C,
+    factor: f64,
+    start: Option<(Instant, f64)>,
+}
+
+impl<C: Controller> Paced<C> {
+    pub fn new(inner: C, factor: f64) -> Self {
+        Self {
+            inner,
+            factor,
+            start: None,
+        }
+    }
+
+    pub fn into_inner(self) -> C {
+        self.inner
+    }
+}
+
+impl<C: Controller> Controller for Paced<C> {
+    fn describe(&self) -> String {
+        self.inner.describe()
+    }
+
+    fn reconnects(&self) -> u64 {
+        self.inner.reconnects()
+    }
+
+    fn step(&mut self, seq: u64, t: f64, input: &LawInput) -> Result<LawOutput, Unavailable> {
+        let (t0, s0) = *self.start.get_or_insert((Instant::now(), t));
+        let due = t0 + Duration::from_secs_f64(((t - s0) / self.factor).max(0.0));
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+        self.inner.step(seq, t, input)
+    }
+}

@@ -1,0 +1,420 @@
+//! The client against the real `dsas-server` binary on 127.0.0.1: remote runs through the Step stream
+//! equal local runs; the server killed mid-run (driver-only fallback, reconnection, answers from its
+//! store after the restart); a fleet; `dsas demo` on a store that already holds the gain set.
+//!
+//! One test drives the whole sequence so that the ~40 s synthesis of the default gain set runs once.
+//! `dsas-server` must be built next to `dsas` (`cargo build --workspace --all-targets` does it).
+
+use std::io::{BufRead, BufReader};
+use std::net::{SocketAddr, TcpListener};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use dsas_client::fleet::metric;
+use dsas_client::remote::{Remote, RemoteConfig};
+use dsas_client::sim::Controller;
+use dsas_control::LawInput;
+
+const DSAS: &str = env!("CARGO_BIN_EXE_dsas");
+
+fn server_bin() -> PathBuf {
+    let p = Path::new(DSAS).with_file_name("dsas-server");
+    assert!(
+        p.exists(),
+        "{} is missing: build the workspace first (cargo build --workspace --all-targets)",
+        p.display()
+    );
+    p
+}
+
+struct Server {
+    child: Child,
+    addr: SocketAddr,
+    metrics: SocketAddr,
+}
+
+impl Server {
+    /// Start on `listen` (e.g. 127.0.0.1:0) with `store`; wait for both "listening" lines.
+    fn start(listen: &str, store: &Path, log: &Path) -> Server {
+        let mut child = Command::new(server_bin())
+            .args([
+                "--listen",
+                listen,
+                "--metrics-listen",
+                "127.0.0.1:0",
+                "--store",
+            ])
+            .arg(store)
+            .env_remove("DSAS_AUTH_TOKEN")
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(log).expect("log file"))
+            .spawn()
+            .expect("spawn dsas-server");
+        let mut lines = BufReader::new(child.stdout.take().expect("stdout")).lines();
+        let (mut addr, mut metrics) = (None, None);
+        while addr.is_none() || metrics.is_none() {
+            let line = lines
+                .next()
+                .unwrap_or_else(|| {
+                    panic!(
+                        "dsas-server exited early; log:\n{}",
+                        std::fs::read_to_string(log).unwrap_or_default()
+                    )
+                })
+                .expect("stdout line");
+            if let Some(a) = line.strip_prefix("dsas-server listening on ") {
+                addr = Some(a.trim().parse().expect("address"));
+            } else if let Some(m) = line.strip_prefix("dsas-server metrics on http://") {
+                metrics = Some(
+                    m.trim()
+                        .trim_end_matches("/metrics")
+                        .parse()
+                        .expect("address"),
+                );
+            }
+        }
+        Server {
+            child,
+            addr: addr.unwrap(),
+            metrics: metrics.unwrap(),
+        }
+    }
+
+    fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    fn metric(&self, name: &str) -> f64 {
+        metric(&format!("http://{}/metrics", self.metrics), name).expect("metric")
+    }
+
+    fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// SIGTERM and wait for exit 0 (graceful: the store is flushed and closed).
+    fn stop(mut self) {
+        let pid = self.child.id().to_string();
+        let ok = Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .expect("kill")
+            .success();
+        assert!(ok);
+        let st = self.child.wait().expect("wait");
+        assert!(st.success(), "dsas-server exit status {st}");
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn dsas(args: &[&str]) -> Output {
+    let out = Command::new(DSAS)
+        .args(args)
+        .env_remove("DSAS_SERVER")
+        .env_remove("DSAS_AUTH_TOKEN")
+        .output()
+        .expect("run dsas");
+    assert!(
+        out.status.success(),
+        "dsas {args:?} failed ({}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("read json")).expect("json")
+}
+
+/// The numeric columns of a trace.csv, by header.
+fn trace(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let mut r = csv::Reader::from_path(path).expect("trace.csv");
+    let header: Vec<String> = r
+        .headers()
+        .expect("header")
+        .iter()
+        .map(String::from)
+        .collect();
+    let rows = r
+        .records()
+        .map(|rec| {
+            rec.expect("row")
+                .iter()
+                .map(|v| match v {
+                    "true" => 1.0,
+                    "false" => 0.0,
+                    "" => 0.0,
+                    v => v.parse().unwrap_or(f64::NAN),
+                })
+                .collect()
+        })
+        .collect();
+    (header, rows)
+}
+
+#[test]
+fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
+    let tmp = tempfile::tempdir().unwrap();
+    let store = tmp.path().join("store");
+    let mut server = Server::start("127.0.0.1:0", &store, &tmp.path().join("server-1.log"));
+    let url = server.url();
+
+    // 1. The server's gain set, and a remote run equal to a local run with the same gain set.
+    let g_path = tmp.path().join("gain-set.json");
+    dsas(&[
+        "synth",
+        "--server",
+        &url,
+        "--json",
+        "--out",
+        g_path.to_str().unwrap(),
+    ]);
+    assert_eq!(server.metric("dsas_syntheses_total"), 1.0);
+    let (remote_dir, local_dir) = (tmp.path().join("remote"), tmp.path().join("local"));
+    let common = ["--duration", "3", "--no-plots", "--quiet"];
+    let mut a = vec!["run", "wind-gust", "--server", &url, "--out"];
+    a.push(remote_dir.to_str().unwrap());
+    a.extend(common);
+    dsas(&a);
+    let mut b = vec!["run", "wind-gust", "--local", "--gain-set"];
+    b.push(g_path.to_str().unwrap());
+    b.push("--out");
+    b.push(local_dir.to_str().unwrap());
+    b.extend(common);
+    dsas(&b);
+    let (hr, rr) = trace(&remote_dir.join("wind-gust/trace.csv"));
+    let (hl, rl) = trace(&local_dir.join("wind-gust/trace.csv"));
+    assert_eq!(hr, hl);
+    assert_eq!(rr.len(), 3000);
+    assert_eq!(rr.len(), rl.len());
+    let mut worst = 0.0f64;
+    for (x, y) in rr.iter().zip(&rl) {
+        for (c, (u, v)) in x.iter().zip(y).enumerate() {
+            assert!(
+                !u.is_nan() || hr[c] == "fault",
+                "column {} not numeric",
+                hr[c]
+            );
+            if !u.is_nan() {
+                worst = worst.max((u - v).abs());
+            }
+        }
+    }
+    assert!(worst <= 1e-9, "remote and local traces differ by {worst}");
+    let sr = json(&remote_dir.join("wind-gust/summary.json"));
+    assert_eq!(sr["controller"], url.as_str());
+    assert_eq!(sr["controller_outage_steps"], 0);
+    assert_eq!(sr["controller_reconnects"], 0);
+    // The lane change's problem differs only in T_d,max: derived from the stored solution, no synthesis.
+    let lc_dir = tmp.path().join("lc");
+    dsas(&[
+        "run",
+        "lane-change",
+        "--server",
+        &url,
+        "--duration",
+        "1",
+        "--no-plots",
+        "--quiet",
+        "--out",
+        lc_dir.to_str().unwrap(),
+    ]);
+    assert_eq!(server.metric("dsas_syntheses_total"), 1.0);
+    let lc = json(&lc_dir.join("lane-change/summary.json"));
+    assert_eq!(lc["steps"], 1000);
+
+    // 2. A fleet of 4 against the same server: one gain set, no new synthesis, every step answered.
+    let out = dsas(&[
+        "fleet",
+        "--server",
+        &url,
+        "--clients",
+        "4",
+        "--scenario",
+        "wind-gust",
+        "--duration",
+        "2",
+        "--metrics",
+        &format!("http://{}/metrics", server.metrics),
+        "--json",
+    ]);
+    let f: serde_json::Value = serde_json::from_slice(&out.stdout).expect("fleet json");
+    assert_eq!(f["clients"], 4);
+    assert_eq!(f["failed_clients"], 0);
+    assert_eq!(f["steps_total"], 8000);
+    assert_eq!(f["distinct_gain_sets"], 1);
+    assert_eq!(f["gain_sets_synthesised"], 0);
+    assert_eq!(f["server_syntheses_total"], 1.0);
+    assert_eq!(f["step_latency"]["samples"], 8000);
+    assert_eq!(f["outage_steps"], 0);
+    assert!(f["step_latency"]["p50_us"].as_f64().unwrap() > 0.0);
+
+    // 3. Kill the server mid-run; restart it on the same port and store.
+    let kill_dir = tmp.path().join("kill");
+    let mut child = Command::new(DSAS)
+        .args([
+            "run",
+            "wind-gust",
+            "--server",
+            &url,
+            "--duration",
+            "16",
+            "--realtime",
+            "4",
+            "--step-timeout-ms",
+            "300",
+            "--no-plots",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&kill_dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn dsas run");
+    std::thread::sleep(Duration::from_millis(1200));
+    let port_addr = server.addr.to_string();
+    server.kill();
+    std::thread::sleep(Duration::from_millis(800));
+    let server2 = Server::start(&port_addr, &store, &tmp.path().join("server-2.log"));
+    let t0 = Instant::now();
+    let st = child.wait().expect("wait dsas run");
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(st.success(), "dsas run failed: {err}");
+    assert!(t0.elapsed() < Duration::from_secs(30));
+    let s = json(&kill_dir.join("wind-gust/summary.json"));
+    assert_eq!(s["steps"], 16000, "the run completes: {s}");
+    let outage = s["controller_outage_steps"].as_u64().unwrap();
+    assert!(
+        outage > 0 && outage < 16000,
+        "driver-only steps while the server was away: {outage}"
+    );
+    assert!(s["controller_reconnects"].as_u64().unwrap() >= 1, "{s}");
+    assert!(s["first_controller_outage"]
+        .as_str()
+        .unwrap()
+        .contains("t = "));
+    // Driver only during the outage, assistance before and after.
+    let (h, rows) = trace(&kill_dir.join("wind-gust/trace.csv"));
+    let col = |n: &str| h.iter().position(|c| c == n).expect(n);
+    let (ok, tc) = (col("controller_ok"), col("assist_torque"));
+    assert!(rows.iter().filter(|r| r[ok] == 0.0).all(|r| r[tc] == 0.0));
+    assert_eq!(rows.iter().filter(|r| r[ok] == 0.0).count() as u64, outage);
+    assert_eq!(rows.last().unwrap()[ok], 1.0, "reconnected by the end");
+    // The restarted server resolved the stream's gain set from its store and answers Synthesize from it.
+    let out = dsas(&["synth", "--server", &server2.url()]);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("from the server's store"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(server2.metric("dsas_syntheses_total"), 0.0);
+    assert_eq!(server2.metric("dsas_gain_cache_hits_total"), 1.0);
+    server2.stop();
+
+    // 4. `dsas demo` on that store: the gain sets come from it, the three tests run through Step.
+    let demo_dir = tmp.path().join("demo");
+    let out = dsas(&[
+        "demo",
+        "--store",
+        store.to_str().unwrap(),
+        "--out",
+        demo_dir.to_str().unwrap(),
+        "--duration",
+        "2",
+        "--trace-every",
+        "10",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("demo json");
+    let names: Vec<&str> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["scenario"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["wind-gust", "assistance-levels", "lane-change"]);
+    for n in names {
+        let d = demo_dir.join(n);
+        for f in ["trace.csv", "summary.json"] {
+            assert!(d.join(f).exists(), "{n}/{f}");
+        }
+        assert!(
+            std::fs::read_dir(&d)
+                .unwrap()
+                .flatten()
+                .any(|e| e.path().extension().is_some_and(|x| x == "png")),
+            "{n}: no plot"
+        );
+        let s = json(&d.join("summary.json"));
+        assert!(s["controller"]
+            .as_str()
+            .unwrap()
+            .starts_with("http://127.0.0.1:"));
+        assert_eq!(s["controller_outage_steps"], 0);
+    }
+}
+
+#[test]
+fn an_unreachable_server_is_an_outage_with_backoff_not_a_hang() {
+    // A port with nothing behind it.
+    let port = {
+        let l = TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().port()
+    };
+    let mut cfg = RemoteConfig::new(format!("http://127.0.0.1:{port}"));
+    cfg.connect_timeout = Duration::from_millis(300);
+    cfg.backoff_min = Duration::from_millis(200);
+    let remote = Remote::new(cfg).unwrap();
+    let g = dsas_control::GainSet {
+        id: "00".repeat(32),
+        ..Default::default()
+    };
+    let mut c = remote.controller(&g);
+    let input = LawInput {
+        v_x: 15.0,
+        driver_state: 1.0,
+        ..Default::default()
+    };
+    let t = Instant::now();
+    let e = c.step(0, 0.0, &input).unwrap_err();
+    assert!(e.0.contains(&port.to_string()), "{}", e.0);
+    // Within the backoff: refused at once, without a connection attempt.
+    let e = c.step(1, 0.001, &input).unwrap_err();
+    assert!(e.0.contains("next attempt"), "{}", e.0);
+    assert!(t.elapsed() < Duration::from_secs(2));
+    assert_eq!(c.reconnects(), 0);
+}
+
+#[test]
+fn bad_server_urls_are_refused_by_name() {
+    for (url, want) in [
+        ("127.0.0.1:50051", "expected http://"),
+        ("https://127.0.0.1:50051", "--tls-ca"),
+    ] {
+        let err = match Remote::new(RemoteConfig::new(url)) {
+            Ok(_) => panic!("{url} accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(err.contains(want), "{url}: {err}");
+    }
+    let out = Command::new(DSAS)
+        .args(["run", "wind-gust", "--server", "localhost:1", "--out"])
+        .arg(std::env::temp_dir().join("dsas-bad-url"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--server"));
+}
