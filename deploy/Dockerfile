@@ -53,6 +53,8 @@ FROM scratch AS client
 COPY --from=builder /rootfs/client /
 USER 10001:10001
 WORKDIR /out
+# Container logs are no terminal: no ANSI colours.
+ENV NO_COLOR=1
 ENTRYPOINT ["/usr/local/bin/dsas"]
 CMD ["--help"]
 
@@ -64,7 +66,8 @@ USER 10001:10001
 ENV DSAS_LISTEN=0.0.0.0:50051 \
     DSAS_METRICS_LISTEN=0.0.0.0:9464 \
     DSAS_STORE=/var/lib/dsas/store \
-    DSAS_HEALTHCHECK_ADDR=127.0.0.1:50051
+    DSAS_HEALTHCHECK_ADDR=127.0.0.1:50051 \
+    NO_COLOR=1
 VOLUME /var/lib/dsas
 EXPOSE 50051 9464
 HEALTHCHECK --interval=10s --timeout=5s --start-period=5s --retries=3 \

@@ -32,6 +32,7 @@ if [ -z "${DSAS_E2E_BOUNDED:-}" ]; then
   set +e
   info=$(timeout 30 docker info --format '{{.ServerVersion}}' 2>&1)
   rc=$?
+  info=$(echo $info)
   set -e
   if [ $rc = 124 ]; then
     echo "FAIL: docker info did not answer in 30 s (engine hung?)" >&2
