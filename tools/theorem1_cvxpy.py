@@ -286,15 +286,18 @@ SOLVER_OPTS: dict = {}  # extra Clarabel settings (--solver-opt); empty = Clarab
 
 
 def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> dict:
-    """mode 'gamma' (wind bound `wind`, minimise gamma) or 'capacity' (f_ref, minimise sigma)."""
+    """mode 'gamma' (wind bound `wind`, minimise gamma) or 'capacity' (the wind bound a variable, maximised).
+
+    Capacity (docs/theorem1.md, "Wind capacity"): the largest f for which (17)-(19) and (21) hold, with
+    B~_w = f B_w (R~ = 1) and tau_2 free; f enters linearly, as phi = f / f_ref for conditioning."""
     t0 = time.perf_counter()
     eps = model.eps
     D = np.diag(model.d)
     Di = np.diag(1.0 / model.d)
-    f = wind if mode == "gamma" else F_REF_N
+    phi = cp.Variable((1, 1), name="phi") if mode == "capacity" else None
     Ah = [Di @ A @ D for A in model.A]
     Bh = [Di @ B for B in model.B]
-    Bwh = Di @ (f * model.Bw)
+    Bwh = Di @ (wind * model.Bw) if mode == "gamma" else (Di @ (F_REF_N * model.Bw)) @ phi
     Ch = model.C @ D
     hh = [D @ h for h in model.h]
 
@@ -308,7 +311,7 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
     X33 = [cp.Variable((1, 1), name=f"X33_{j}") for j in range(R_RULES)]
     V = [cp.Variable((1, NX), name=f"V{i}") for i in range(R_RULES)]
     W = [cp.Variable((1, NX), name=f"W{i}") for i in range(R_RULES)]
-    t = cp.Variable((1, 1), name="tau2" if mode == "gamma" else "sigma")
+    t = cp.Variable((1, 1), name="tau2")
     gamma = cp.Variable((1, 1), name="gamma") if mode == "gamma" else None
 
     I = np.eye
@@ -319,9 +322,9 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
         cons.append(cp.bmat([[X, e.T], [e, np.array([[model.u_max**2]])]]) - eps * I(NX + 1) >> 0)
     for hk in hh:  # (18)
         cons.append(cp.bmat([[X, X @ hk], [hk.T @ X, np.ones((1, 1))]]) - eps * I(NX + 1) >> 0)
+    cons.append(tau1 - model.rho * t >= eps)  # (19)
     if mode == "gamma":
         cons.append(gamma >= eps)
-        cons.append(tau1 - model.rho * t >= eps)  # (19)
         cons.append(cp.bmat([[X, X @ Ch.T], [Ch @ X, gamma]]) - eps * I(NX + 1) >> 0)  # (20)
 
     psi = {}
@@ -337,7 +340,7 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
             if i != j:
                 cons.append(-((2.0 / (R_RULES - 1)) * psi[i, i] + psi[i, j] + psi[j, i]) - eps * I(nb) >> 0)
 
-    obj = cp.Minimize(gamma if mode == "gamma" else t)
+    obj = cp.Minimize(gamma) if mode == "gamma" else cp.Maximize(phi)
     prob = cp.Problem(obj, cons)
     build = time.perf_counter() - t0
     _LAST_CLARABEL.clear()
@@ -378,6 +381,8 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
     }
     if mode == "gamma":
         cert["gamma"] = float(gamma.value[0, 0])
+    else:
+        cert["f"] = F_REF_N * float(phi.value[0, 0])
     out["_cert"] = cert
     return out
 
@@ -409,7 +414,8 @@ def verify(model: Model, tau1: float, mode: str, f: float, cert: dict) -> dict:
         margins.append((name, float(-np.linalg.eigvalsh(Ls)[-1])))
 
     ge("X", X)
-    margins.append(("tau2" if mode == "gamma" else "sigma", t))
+    margins.append(("tau2", t))
+    margins.append(("(19)", tau1 - model.rho * t))
     for j in range(R_RULES):
         margins.append((f"S{j + 1}", float(cert["S"][j][0, 0])))
     for i in range(R_RULES):
@@ -420,7 +426,6 @@ def verify(model: Model, tau1: float, mode: str, f: float, cert: dict) -> dict:
     if mode == "gamma":
         g = cert["gamma"]
         margins.append(("gamma", g))
-        margins.append(("(19)", tau1 - model.rho * t))
         ge("(20)", np.block([[X, X @ model.C.T], [model.C @ X, np.array([[g]])]]))
 
     Bw = f * model.Bw
@@ -492,14 +497,13 @@ def run_gamma(model: Model, tau1: float, wind: float, gains: bool = False) -> di
 def run_capacity(model: Model, tau1: float) -> dict:
     r = solve(model, tau1, "capacity")
     out = {k: v for k, v in r.items() if not k.startswith("_")}
-    out.update({"sigma": None, "windCapacityN": None, "fRefN": F_REF_N})
+    out.update({"tau2": None, "windCapacityN": None})
     cert = r.get("_cert")
     if cert is not None:
-        sigma = cert["t"]
-        out["sigma"] = sigma
-        out["windCapacityN"] = F_REF_N * math.sqrt(tau1 / (model.rho * sigma))
+        out["tau2"] = cert["t"]
+        out["windCapacityN"] = cert["f"]
         t0 = time.perf_counter()
-        v = verify(model, tau1, "capacity", F_REF_N, cert)
+        v = verify(model, tau1, "capacity", cert["f"], cert)
         out["verifySeconds"] = time.perf_counter() - t0
         v.pop("_K")
         out.update(v)
@@ -517,7 +521,7 @@ def run_synth(model: Model, p: dict) -> tuple[dict, int]:
         # A capacity that fails verification is not used (docs/theorem1.md, "Verification").
         cap = c["windCapacityN"] if c.get("verified") else None
         rows.append({"tau1": tau1, "windCapacityN": cap, "capacityStatus": c["status"],
-                     "capacityClarabelStatus": c["clarabelStatus"], "sigma": c["sigma"],
+                     "capacityClarabelStatus": c["clarabelStatus"], "capacityTau2": c["tau2"],
                      "unverifiedWindCapacityN": c["windCapacityN"], "capacityVerified": c.get("verified", False),
                      "capacityVerifyWorst": c.get("verifyWorst"), "capacityVerifyWorstLmi": c.get("verifyWorstLmi"),
                      "capacitySolveSeconds": c["solveSeconds"]})

@@ -96,6 +96,19 @@ impl AffineMatrix {
         out
     }
 
+    /// `x[k] m`: the constant matrix `m` times one variable.
+    pub fn variable_times(k: usize, m: &DMatrix<f64>) -> Self {
+        let mut out = Self::zeros(m.nrows(), m.ncols());
+        for i in 0..m.nrows() {
+            for j in 0..m.ncols() {
+                let e = &mut out.entries[i * m.ncols() + j];
+                e.axpy(m[(i, j)], &Affine::var(k));
+                e.compact();
+            }
+        }
+        out
+    }
+
     /// A symmetric `n x n` unknown: entry `(i, j)` is variable `first + svec_index(min, max)`.
     pub fn symmetric_variable(n: usize, first: usize) -> Self {
         let mut out = Self::zeros(n, n);
@@ -331,6 +344,7 @@ impl ConicBuilder {
     ) -> Result<ConicSolution, ControlError> {
         let (a, b, cones) = self.assemble();
         let p = CscMatrix::zeros((self.n_vars, self.n_vars));
+        serial_blas();
         let mut solver = DefaultSolver::new(&p, q, &a, &b, &cones, settings)
             .map_err(|e| ControlError::Solver(format!("clarabel setup: {e}")))?;
         solver.solve();
@@ -343,6 +357,23 @@ impl ConicBuilder {
             solve_seconds: s.solve_time,
         })
     }
+}
+
+extern "C" {
+    /// OpenBLAS's own control of its thread pool (the library build.rs links).
+    fn openblas_set_num_threads(num_threads: std::ffi::c_int);
+}
+
+/// Run OpenBLAS on the calling thread only, once per process. Clarabel's PSD cones call BLAS and LAPACK on
+/// 8 x 8 to 10 x 10 matrices, far too small to gain from threads; Debian's pthread OpenBLAS still starts
+/// one worker per core, and its workers spin in `sched_yield` between calls, which took about 40 % of
+/// the CPU samples of a synthesis on the 2-core machine (perf, BENCHMARKS.md) and competes with the
+/// concurrent solves of [`crate::synthesis`].
+pub fn serial_blas() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    // SAFETY: a plain setter of OpenBLAS's thread count without preconditions. dsas calls BLAS only through
+    // Clarabel, and `Once` makes every solve wait until it has run, so no call of ours is in flight.
+    ONCE.call_once(|| unsafe { openblas_set_num_threads(1) });
 }
 
 /// Clarabel settings used by dsas: default tolerances, quiet, bounded iterations, the supernodal faer
@@ -384,6 +415,8 @@ mod tests {
         assert_eq!(be[(3, 1)], x[7]);
         assert_eq!(be[(1, 3)], x[7]);
         assert!((blk.he().eval(&x) - (&be + be.transpose())).abs().max() < 1e-12);
+        let vt = AffineMatrix::variable_times(4, &m).eval(&x);
+        assert_eq!(vt, &m * x[4]);
     }
 
     #[test]

@@ -72,16 +72,20 @@ mod tests {
             gamma: 0.05,
             ..Default::default()
         };
-        let mut d = DriverParams::default();
-        d.max_torque_nm = 18.0;
+        let mut d = DriverParams {
+            max_torque_nm: 18.0,
+            ..Default::default()
+        };
         let r = with_activity(&g, &d).unwrap();
         assert_eq!(r.problem.driver.max_torque_nm, 18.0);
         assert_eq!(r.gamma, 0.05);
         assert!(r.id.is_empty());
         d.k_d2_nm_per_rad = 2.0;
         assert!(with_activity(&g, &d).is_err());
-        let mut bad = DriverParams::default();
-        bad.max_torque_nm = -1.0;
+        let bad = DriverParams {
+            max_torque_nm: -1.0,
+            ..Default::default()
+        };
         assert!(with_activity(&g, &bad).is_err());
     }
 }

@@ -17,7 +17,10 @@ use crate::vehicle::b_w_vector;
 use crate::verify::verify;
 
 /// Version of the synthesis algorithm; part of every gain-set id.
-pub const ALGORITHM_VERSION: &str = "dsas-theorem1/1";
+/// `/2`: the wind capacity as the largest admissible bound with the margins as imposed, and the reduced
+/// (exactly equivalent) conic problem of docs/theorem1.md; the capacities and hence the default wind bound
+/// differ from `/1` in the fifth digit.
+pub const ALGORITHM_VERSION: &str = "dsas-theorem1/2";
 /// Wind normalisation of the capacity problem, N.
 pub const F_REF_N: f64 = 100.0;
 /// Fraction of the wind capacity designed for when the request leaves the bound unset.
@@ -57,19 +60,35 @@ pub fn instance(p: &Problem, tau_1: f64, wind_n: f64, objective: Objective) -> I
     }
 }
 
-/// Largest admissible wind bound at `tau_1` (ERRATA "Feasibility"): `f_ref sqrt(tau_1 / (rho sigma))`.
-/// Returns the bound (0 when the capacity problem is infeasible) and Clarabel's status.
+/// Largest admissible wind bound at `tau_1`: the largest `f` for which (17)-(19) and (21) hold with the
+/// margins as imposed (docs/theorem1.md, "Wind capacity"). Its certificate is verified at that bound like a
+/// gamma solution (every LMI re-assembled from it); a capacity that fails is not used. Returns the bound (0
+/// when the capacity problem has no verified solution), Clarabel's status (with the reason when the
+/// certificate was rejected) and its iteration count.
 pub fn wind_capacity(p: &Problem, tau_1: f64) -> Result<(f64, String, u32), ControlError> {
     let inst = instance(p, tau_1, F_REF_N, Objective::WindCapacity);
     let solved = solve(&inst)?;
     let status = format!("{:?}", solved.solution.status);
-    let f = match &solved.certificate {
-        Some(c) if c.tau_2 > 0.0 => {
-            F_REF_N * (tau_1 / (p.design.disturbance_level * c.tau_2)).sqrt()
-        }
-        _ => 0.0,
+    let iterations = solved.solution.iterations;
+    let (Some(f), Some(cert)) = (solved.wind_capacity_n, &solved.certificate) else {
+        return Ok((0.0, status, iterations));
     };
-    Ok((f, status, solved.solution.iterations))
+    let at_f = instance(p, tau_1, f, Objective::WindCapacity);
+    let rejected = match gains(cert, &at_f.d) {
+        Err(e) => e.to_string(),
+        Ok((k, _)) => {
+            let v = verify(&at_f, &p.vehicle, &p.driver, cert, &k);
+            if v.passed {
+                return Ok((f, status, iterations));
+            }
+            v.failures.join("; ")
+        }
+    };
+    Ok((
+        0.0,
+        format!("{status}; certificate rejected at {f:.3} N: {rejected}"),
+        iterations,
+    ))
 }
 
 struct Best {
@@ -84,14 +103,88 @@ struct Best {
     setup_seconds: f64,
 }
 
+/// `f` over `items` on scoped threads, results in the order of `items`. The tasks are independent conic
+/// problems, each solved on one thread (faer on one thread, OpenBLAS serial: [`crate::lmi`]); up to two
+/// per core run at once, so that three problems on two cores take 1.5 problem-times rather than two.
+fn par_map<T: Sync, U: Send>(items: &[T], f: impl Fn(&T) -> U + Sync) -> Vec<U> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let workers = items.len().min(2 * cores);
+    if workers <= 1 {
+        return items.iter().map(f).collect();
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<(usize, U)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(item) = items.get(k) else { break };
+                        done.push((k, f(item)));
+                    }
+                    done
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    out.sort_by_key(|r| r.0);
+    out.into_iter().map(|r| r.1).collect()
+}
+
+/// A verified-or-not gamma solution: certificate, gains `K_i`, `P` and what the verification found.
+type GammaSolution = (
+    Certificate,
+    [RowVector6<f64>; R],
+    nalgebra::Matrix6<f64>,
+    crate::verify::Verification,
+);
+
+/// One gamma solve with its gains and verification (a worker's share of [`synthesize`]).
+struct GammaTrial {
+    inst: Instance,
+    solved: crate::theorem1::Solved,
+    /// `Err` with the reason (empty when Clarabel returned no solution).
+    outcome: Result<GammaSolution, String>,
+}
+
+fn gamma_trial(p: &Problem, tau_1: f64, wind: f64) -> Result<GammaTrial, ControlError> {
+    let inst = instance(p, tau_1, wind, Objective::Gamma);
+    let solved = solve(&inst)?;
+    let outcome = match &solved.certificate {
+        None => Err(String::new()),
+        Some(cert) => match gains(cert, &inst.d) {
+            Err(e) => Err(e.to_string()),
+            Ok((k, pm)) => {
+                let verification = verify(&inst, &p.vehicle, &p.driver, cert, &k);
+                Ok((cert.clone(), k, pm, verification))
+            }
+        },
+    };
+    Ok(GammaTrial {
+        inst,
+        solved,
+        outcome,
+    })
+}
+
 /// Synthesise and verify the gain set of `p`. The returned gain set has an empty `id`.
+///
+/// The capacity problems of the `tau_1` candidates are independent and solved concurrently, then the gamma
+/// problems of the candidates whose capacity exceeds the wind bound; the results are taken in candidate
+/// order, so the outcome is the same as solving one after the other.
 pub fn synthesize(p: &Problem) -> Result<GainSet, ControlError> {
     validate(p)?;
     let t0 = Instant::now();
     let mut problems = 0u32;
     let mut trials: Vec<TauTrial> = Vec::new();
-    for &tau_1 in &p.design.tau_1_candidates {
-        let (f, status, _) = wind_capacity(p, tau_1)?;
+    let capacities = par_map(&p.design.tau_1_candidates, |&tau_1| wind_capacity(p, tau_1));
+    for (&tau_1, c) in p.design.tau_1_candidates.iter().zip(capacities) {
+        let (f, status, _) = c?;
         problems += 1;
         trials.push(TauTrial {
             tau_1,
@@ -121,6 +214,12 @@ pub fn synthesize(p: &Problem) -> Result<GainSet, ControlError> {
         });
     }
 
+    let admissible: Vec<f64> = trials
+        .iter()
+        .filter(|t| t.wind_capacity_n > wind)
+        .map(|t| t.tau_1)
+        .collect();
+    let mut results = par_map(&admissible, |&tau_1| gamma_trial(p, tau_1, wind)).into_iter();
     let mut best: Option<Best> = None;
     let mut last_failure = String::new();
     for t in trials.iter_mut() {
@@ -128,22 +227,27 @@ pub fn synthesize(p: &Problem) -> Result<GainSet, ControlError> {
             t.gamma_status = "skipped: capacity below the wind bound".into();
             continue;
         }
-        let inst = instance(p, t.tau_1, wind, Objective::Gamma);
-        let solved = solve(&inst)?;
+        let GammaTrial {
+            inst,
+            solved,
+            outcome,
+        } = results
+            .next()
+            .expect("one result per admissible candidate")?;
         problems += 1;
         t.gamma_status = format!("{:?}", solved.solution.status);
-        let Some(cert) = solved.certificate else {
-            continue;
-        };
-        t.gamma = cert.gamma.unwrap_or(0.0);
-        let (k, pm) = match gains(&cert, &inst.d) {
-            Ok(g) => g,
+        if let Some(c) = &solved.certificate {
+            t.gamma = c.gamma.unwrap_or(0.0);
+        }
+        let (cert, k, pm, verification) = match outcome {
+            Ok(o) => o,
             Err(e) => {
-                last_failure = e.to_string();
+                if !e.is_empty() {
+                    last_failure = e;
+                }
                 continue;
             }
         };
-        let verification = verify(&inst, &p.vehicle, &p.driver, &cert, &k);
         t.verified = verification.passed;
         if !verification.passed {
             last_failure = format!("tau_1 = {}: {}", t.tau_1, verification.failures.join("; "));

@@ -7,12 +7,13 @@ use crate::error::ControlError;
 use crate::lmi::{default_settings, Affine, AffineMatrix, ConicBuilder, ConicSolution};
 use crate::polytope::{Vertices, R};
 
-/// What the conic problem minimises.
+/// What the conic problem optimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Objective {
-    /// `gamma` of (20), with (17)-(21) at the instance's wind bound.
+    /// Minimise `gamma` of (20), with (17)-(21) at the instance's wind bound.
     Gamma,
-    /// The wind capacity: `sigma` (stored in the `tau_2` slot) with (19) and (20) dropped.
+    /// The wind capacity: the largest wind bound `f` for which (17)-(19) and (21) hold ((20) only bounds
+    /// `gamma`, which is free); the instance's `wind_n` is the normalisation `f_ref`.
     WindCapacity,
 }
 
@@ -59,60 +60,41 @@ pub struct Certificate {
     pub gamma: Option<f64>,
 }
 
-/// Variable offsets of the conic problem.
+/// Variable offsets of the conic problem. `tau_2` is not a variable (see [`tau_2_max`]); the last variable
+/// is `gamma` ([`Objective::Gamma`]) or `t = (f / f_ref)^2` ([`Objective::WindCapacity`]).
 #[derive(Debug, Clone, Copy)]
 struct Layout {
     x: usize,
     per_j: usize,
     per_i: usize,
-    tau_2: usize,
-    gamma: usize,
+    last: usize,
     n: usize,
 }
 
-const PER_J: usize = 17; // S, X21 (6), X22, X23, X31 (6), X32, X33
+const PER_J: usize = 8; // S, X31 (6), X33: the slacks of the z row are not variables (see `psi`)
 const PER_I: usize = 12; // V (6), W (6)
 
 impl Layout {
-    fn new(objective: Objective) -> Self {
+    fn new() -> Self {
         let per_j = 21;
         let per_i = per_j + R * PER_J;
-        let tau_2 = per_i + R * PER_I;
-        let gamma = tau_2 + 1;
-        let n = if objective == Objective::Gamma {
-            gamma + 1
-        } else {
-            gamma
-        };
+        let last = per_i + R * PER_I;
         Self {
             x: 0,
             per_j,
             per_i,
-            tau_2,
-            gamma,
-            n,
+            last,
+            n: last + 1,
         }
     }
     fn s(&self, j: usize) -> usize {
         self.per_j + j * PER_J
     }
-    fn x21(&self, j: usize) -> usize {
+    fn x31(&self, j: usize) -> usize {
         self.s(j) + 1
     }
-    fn x22(&self, j: usize) -> usize {
-        self.s(j) + 7
-    }
-    fn x23(&self, j: usize) -> usize {
-        self.s(j) + 8
-    }
-    fn x31(&self, j: usize) -> usize {
-        self.s(j) + 9
-    }
-    fn x32(&self, j: usize) -> usize {
-        self.s(j) + 15
-    }
     fn x33(&self, j: usize) -> usize {
-        self.s(j) + 16
+        self.s(j) + 7
     }
     fn v(&self, i: usize) -> usize {
         self.per_i + i * PER_I
@@ -121,6 +103,21 @@ impl Layout {
         self.v(i) + 6
     }
 }
+
+/// `tau_2` of every solution: the largest value (19) admits with the margin, `(tau_1 - eps) / rho`.
+///
+/// `tau_2` enters (21) only as `-tau_2` on the diagonal of the w row (docs/theorem1.md), so raising it keeps
+/// every (21) LMI satisfied; it is otherwise bounded only by (19) and `tau_2 >= eps`. Any feasible point
+/// stays feasible, with the same `gamma`, when `tau_2` is raised to this value: fixing it loses nothing.
+pub fn tau_2_max(inst: &Instance) -> f64 {
+    (inst.tau_1 - inst.margin) / inst.rho
+}
+
+/// `X22_j` of the reconstructed certificate: with `X21_j = C X` and `X23_j = X32_j = 0` the z row and
+/// column of every (21) LMI reduce to their diagonal entry, `-2 X22` for `Psi_ii` and `-2 (2/(r-1) + 2) X22`
+/// for the combinations, i.e. `-1` and `-2.29`: far below `-eps`, so the full LMI holds with the margin of
+/// its z-free principal submatrix.
+pub const Z_ROW_X22: f64 = 0.5;
 
 fn dm6(m: &Matrix6<f64>) -> DMatrix<f64> {
     DMatrix::from_fn(6, 6, |i, j| m[(i, j)])
@@ -164,19 +161,27 @@ impl Scaled {
     }
 }
 
-/// `Psi_ij = He(M_ij)` of (21), ERRATA 1 and 4, in scaled coordinates.
+/// The part of `Psi_ij = He(M_ij)` of (21) (ERRATA 1 and 4, scaled coordinates) that carries variables:
+/// its rows and columns x, u, phi (8 x 8), **without the z and w rows**. Both deletions are exact:
+///
+/// - The z row of `Psi_ij` is `[C X - X21_j + X32_j B_i^T, -2 X22_j, -X23_j - X32_j, 0, 0]`, and `X21_j`,
+///   `X22_j`, `X23_j`, `X32_j` appear nowhere else. A feasible point of the full problem satisfies every
+///   principal submatrix with the same margin (eigenvalue interlacing); a feasible point without them
+///   becomes one of the full problem with `X21_j = C X`, `X23_j = X32_j = 0`, `X22_j = Z_ROW_X22`: the z
+///   row is then its diagonal entry alone, in `Psi_ij` and in every combination of (21).
+/// - The w row is `beta [B_w^T, 0, 0, -tau_2]` with `beta = 1` for `Psi_ii` and `2/(r-1) + 2` for the
+///   combinations, and `tau_2` is fixed ([`tau_2_max`]). With `Q` the 8 x 8 part, the Schur complement is
+///   exact, margin included: `[Q, beta b; beta b^T, -beta tau_2] + eps I <= 0` iff
+///   `Q + eps I + beta^2 / (beta tau_2 - eps) b b^T <= 0` (as `beta tau_2 > eps`), `b = [B_w; 0; 0]`.
+///
+/// Same feasible set in the remaining variables, same optimum; 8 x 8 cones instead of 10 x 10 and 73
+/// fewer variables. [`unscale`] reconstructs the slacks, and the verification re-checks the full
+/// 10 x 10 LMIs from them.
 fn psi(l: &Layout, sc: &Scaled, tau_1: f64, x: &AffineMatrix, i: usize, j: usize) -> AffineMatrix {
-    let (bi, bw) = (&sc.b[i], &sc.b_w);
-    let z16 = AffineMatrix::zeros(1, 6);
+    let bi = &sc.b[i];
     let z11 = AffineMatrix::zeros(1, 1);
-    let x21 = AffineMatrix::variable(1, 6, l.x21(j));
     let x31 = AffineMatrix::variable(1, 6, l.x31(j));
-    let (x22, x23, x32, x33) = (
-        scalar(l.x22(j)),
-        scalar(l.x23(j)),
-        scalar(l.x32(j)),
-        scalar(l.x33(j)),
-    );
+    let x33 = scalar(l.x33(j));
     let s_j = scalar(l.s(j));
     let v_i = AffineMatrix::variable(1, 6, l.v(i));
     let w_i = AffineMatrix::variable(1, 6, l.w(i));
@@ -185,44 +190,26 @@ fn psi(l: &Layout, sc: &Scaled, tau_1: f64, x: &AffineMatrix, i: usize, j: usize
         .add(&x31.left_mul(bi))
         .add(&x.scale(tau_1 / 2.0));
     let m = AffineMatrix::blocks(&[
-        vec![
-            m11,
-            x32.left_mul(bi),
-            x33.left_mul(bi),
-            s_j.left_mul(bi).scale(-1.0),
-            AffineMatrix::constant(bw),
-        ],
-        vec![
-            x.left_mul(&sc.c).sub(&x21),
-            x22.scale(-1.0),
-            x23.scale(-1.0),
-            z11.clone(),
-            z11.clone(),
-        ],
-        vec![
-            v_i.sub(&x31),
-            x32.scale(-1.0),
-            x33.scale(-1.0),
-            z11.clone(),
-            z11.clone(),
-        ],
-        vec![w_i, z11.clone(), z11.clone(), s_j.scale(-1.0), z11.clone()],
-        vec![
-            z16,
-            z11.clone(),
-            z11.clone(),
-            z11.clone(),
-            scalar(l.tau_2).scale(-0.5),
-        ],
+        vec![m11, x33.left_mul(bi), s_j.left_mul(bi).scale(-1.0)],
+        vec![v_i.sub(&x31), x33.scale(-1.0), z11.clone()],
+        vec![w_i, z11.clone(), s_j.scale(-1.0)],
     ]);
     m.he()
 }
 
+/// `b b^T` with `b = [B^_w; 0; 0]` (8 x 8), the w column of (21) for the instance's `wind_n`.
+fn wind_outer(sc: &Scaled) -> DMatrix<f64> {
+    let mut b = DMatrix::zeros(8, 1);
+    b.view_mut((0, 0), (6, 1)).copy_from(&sc.b_w);
+    &b * b.transpose()
+}
+
 /// Build the conic problem of `inst`; returns it with its objective vector.
 fn build(inst: &Instance) -> (ConicBuilder, Vec<f64>, Layout) {
-    let l = Layout::new(inst.objective);
+    let l = Layout::new();
     let sc = Scaled::new(inst);
     let eps = inst.margin;
+    let tau_2 = tau_2_max(inst);
     let mut cb = ConicBuilder::new(l.n);
     let x = AffineMatrix::symmetric_variable(6, l.x);
 
@@ -233,10 +220,7 @@ fn build(inst: &Instance) -> (ConicBuilder, Vec<f64>, Layout) {
             terms: vec![(l.s(j), 1.0)],
         });
     }
-    cb.nonneg(Affine {
-        constant: -eps,
-        terms: vec![(l.tau_2, 1.0)],
-    });
+    // tau_2 >= eps and (19) tau_1 - rho tau_2 >= eps hold by the choice of tau_2 (`solve` checks the first).
 
     // (17): [X, (V_i - W_i)^T; V_i - W_i, u_max^2] >= eps I
     for i in 0..R {
@@ -255,42 +239,47 @@ fn build(inst: &Instance) -> (ConicBuilder, Vec<f64>, Layout) {
         cb.psd(m.add_identity(-eps));
     }
     if inst.objective == Objective::Gamma {
-        // (19): tau_1 - rho tau_2 >= eps
-        cb.nonneg(Affine {
-            constant: inst.tau_1 - eps,
-            terms: vec![(l.tau_2, -inst.rho)],
-        });
         cb.nonneg(Affine {
             constant: -eps,
-            terms: vec![(l.gamma, 1.0)],
+            terms: vec![(l.last, 1.0)],
         });
         // (20): [X, X C^T; C X, gamma] >= eps I (C_i = C for every rule: one LMI)
         let xc = x.right_mul(&sc.c.transpose());
         let m = AffineMatrix::blocks(&[
             vec![x.clone(), xc.clone()],
-            vec![xc.transpose(), scalar(l.gamma)],
+            vec![xc.transpose(), scalar(l.last)],
         ]);
         cb.psd(m.add_identity(-eps));
     }
-    // (21)
+    // (21), each as -(Q + beta^2 / (beta tau_2 - eps) s b b^T) - eps I >= 0 (see `psi`), where s = 1 for
+    // gamma (b at the design wind) and s = t = (f / f_ref)^2 for the capacity (b at f_ref).
+    let bb = wind_outer(&sc);
+    let wind_term = |beta: f64| {
+        let c = beta * beta / (beta * tau_2 - eps);
+        match inst.objective {
+            Objective::Gamma => AffineMatrix::constant(&(&bb * c)),
+            Objective::WindCapacity => AffineMatrix::variable_times(l.last, &(&bb * c)),
+        }
+    };
     let psis: Vec<Vec<AffineMatrix>> = (0..R)
         .map(|i| (0..R).map(|j| psi(&l, &sc, inst.tau_1, &x, i, j)).collect())
         .collect();
     let k = 2.0 / (R as f64 - 1.0);
+    let (w_ii, w_ij) = (wind_term(1.0), wind_term(k + 2.0));
     #[allow(clippy::needless_range_loop)] // Psi_ii, Psi_ij and Psi_ji: both indices are needed
     for i in 0..R {
-        cb.psd(psis[i][i].scale(-1.0).add_identity(-eps));
+        cb.psd(psis[i][i].add(&w_ii).scale(-1.0).add_identity(-eps));
         for j in 0..R {
             if i != j {
                 let m = psis[i][i].scale(k).add(&psis[i][j]).add(&psis[j][i]);
-                cb.psd(m.scale(-1.0).add_identity(-eps));
+                cb.psd(m.add(&w_ij).scale(-1.0).add_identity(-eps));
             }
         }
     }
     let mut q = vec![0.0; l.n];
     match inst.objective {
-        Objective::Gamma => q[l.gamma] = 1.0,
-        Objective::WindCapacity => q[l.tau_2] = 1.0,
+        Objective::Gamma => q[l.last] = 1.0,
+        Objective::WindCapacity => q[l.last] = -1.0,
     }
     (cb, q, l)
 }
@@ -301,20 +290,45 @@ pub struct Solved {
     pub solution: ConicSolution,
     /// Present when Clarabel reports `Solved` or `AlmostSolved`.
     pub certificate: Option<Certificate>,
+    /// For [`Objective::WindCapacity`] with a certificate: the largest admissible wind bound `f*`, N (the
+    /// certificate then holds for `wind_n = f*`).
+    pub wind_capacity_n: Option<f64>,
     /// Seconds spent building the conic data.
     pub setup_seconds: f64,
 }
 
 /// Solve `inst` with Clarabel and map the solution back to original coordinates.
 pub fn solve(inst: &Instance) -> Result<Solved, ControlError> {
+    if tau_2_max(inst) <= inst.margin {
+        // tau_2 >= eps and (19) tau_1 - rho tau_2 >= eps exclude each other: infeasible without a solve.
+        return Ok(Solved {
+            solution: ConicSolution {
+                status: clarabel::solver::SolverStatus::PrimalInfeasible,
+                x: Vec::new(),
+                objective: f64::NAN,
+                iterations: 0,
+                solve_seconds: 0.0,
+            },
+            certificate: None,
+            wind_capacity_n: None,
+            setup_seconds: 0.0,
+        });
+    }
     let t0 = std::time::Instant::now();
     let (cb, q, l) = build(inst);
     let setup_seconds = t0.elapsed().as_secs_f64();
     let solution = cb.minimise(&q, default_settings())?;
     let certificate = solution.solved().then(|| unscale(inst, &l, &solution.x));
+    let wind_capacity_n = match (inst.objective, &certificate) {
+        (Objective::WindCapacity, Some(_)) => {
+            Some(inst.wind_n * solution.x[l.last].max(0.0).sqrt())
+        }
+        _ => None,
+    };
     Ok(Solved {
         solution,
         certificate,
+        wind_capacity_n,
         setup_seconds,
     })
 }
@@ -324,19 +338,22 @@ fn unscale(inst: &Instance, l: &Layout, x: &[f64]) -> Certificate {
     let xs = AffineMatrix::symmetric_variable(6, l.x).eval(x);
     let x_hat = Matrix6::from_fn(|i, j| xs[(i, j)]);
     let rowv = |k: usize| RowVector6::from_fn(|_, c| x[k + c]) * d;
+    let x_orig = d * x_hat * d;
+    // The z-row slacks, reconstructed (see `psi`): X21_j = C X, X22_j = Z_ROW_X22, X23_j = X32_j = 0.
+    let cx = inst.c * x_orig;
     Certificate {
-        x: d * x_hat * d,
+        x: x_orig,
         s: std::array::from_fn(|j| x[l.s(j)]),
         v: std::array::from_fn(|i| rowv(l.v(i))),
         w: std::array::from_fn(|i| rowv(l.w(i))),
-        x21: std::array::from_fn(|j| rowv(l.x21(j))),
-        x22: std::array::from_fn(|j| x[l.x22(j)]),
-        x23: std::array::from_fn(|j| x[l.x23(j)]),
+        x21: [cx; R],
+        x22: [Z_ROW_X22; R],
+        x23: [0.0; R],
         x31: std::array::from_fn(|j| rowv(l.x31(j))),
-        x32: std::array::from_fn(|j| x[l.x32(j)]),
+        x32: [0.0; R],
         x33: std::array::from_fn(|j| x[l.x33(j)]),
-        tau_2: x[l.tau_2],
-        gamma: (inst.objective == Objective::Gamma).then(|| x[l.gamma]),
+        tau_2: tau_2_max(inst),
+        gamma: (inst.objective == Objective::Gamma).then(|| x[l.last]),
     }
 }
 
@@ -355,4 +372,114 @@ pub fn gains(
     let p = di * x_hat_inv * di;
     let k = std::array::from_fn(|i| cert.v[i] * di * x_hat_inv * di);
     Ok((k, p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::psi_numeric;
+
+    /// `diag(D^-1, I) m diag(D^-1, I)`: a 10 x 10 LMI of (21) in scaled coordinates.
+    fn scaled(m: &DMatrix<f64>, d: &[f64; 6]) -> DMatrix<f64> {
+        DMatrix::from_fn(10, 10, |i, j| {
+            let s = |k: usize| if k < 6 { 1.0 / d[k] } else { 1.0 };
+            s(i) * m[(i, j)] * s(j)
+        })
+    }
+
+    fn lambda_max(m: &DMatrix<f64>) -> f64 {
+        ((m + m.transpose()) * 0.5).symmetric_eigenvalues().max()
+    }
+
+    /// The reduced (21) of `psi` against the full 10 x 10 `Psi_ij` of the verification, on arbitrary values
+    /// of the variables: the x, u, phi block is the same, the rebuilt z row is its diagonal entry alone, and
+    /// the w row is `[B^_w^T, 0, 0, 0, 0, -tau_2]`.
+    #[test]
+    fn reduced_psi_is_the_full_psi_without_its_z_and_w_rows() {
+        let inst =
+            crate::synthesis::instance(&crate::Problem::default(), 0.5, 150.0, Objective::Gamma);
+        let (l, sc) = (Layout::new(), Scaled::new(&inst));
+        let vals: Vec<f64> = (0..l.n)
+            .map(|k| ((k * 37 + 11) % 101) as f64 / 50.0 - 1.0)
+            .collect();
+        let cert = unscale(&inst, &l, &vals);
+        let xm = AffineMatrix::symmetric_variable(6, l.x);
+        let keep = [0, 1, 2, 3, 4, 5, 7, 8];
+        for (i, j) in [(0, 0), (2, 5), (7, 1), (4, 4)] {
+            let q = psi(&l, &sc, inst.tau_1, &xm, i, j).eval(&vals);
+            let full = scaled(&psi_numeric(&inst, &cert, i, j), &inst.d);
+            let tol = 1e-12 * full.abs().max();
+            for (a, &ra) in keep.iter().enumerate() {
+                for (b, &rb) in keep.iter().enumerate() {
+                    assert!(
+                        (q[(a, b)] - full[(ra, rb)]).abs() <= tol,
+                        "({i},{j}) [{ra},{rb}]"
+                    );
+                }
+            }
+            for k in 0..10 {
+                let z = if k == 6 { -2.0 * Z_ROW_X22 } else { 0.0 };
+                assert!(
+                    (full[(6, k)] - z).abs() <= tol,
+                    "({i},{j}) z row, column {k}"
+                );
+                let w = match k {
+                    0..6 => sc.b_w[k],
+                    9 => -tau_2_max(&inst),
+                    _ => 0.0,
+                };
+                assert!(
+                    (full[(9, k)] - w).abs() <= tol,
+                    "({i},{j}) w row, column {k}"
+                );
+            }
+        }
+    }
+
+    /// The Schur complement of the w row keeps the margin exactly: with `Q` shifted so that the reduced
+    /// form sits just above or just below zero, the full `[Q, beta b; beta b^T, -beta tau_2] + eps I` does
+    /// the same.
+    #[test]
+    fn w_row_elimination_keeps_the_margin() {
+        let inst =
+            crate::synthesis::instance(&crate::Problem::default(), 0.5, 150.0, Objective::Gamma);
+        let (l, sc) = (Layout::new(), Scaled::new(&inst));
+        let vals: Vec<f64> = (0..l.n)
+            .map(|k| ((k * 53 + 7) % 89) as f64 / 44.0 - 1.0)
+            .collect();
+        let xm = AffineMatrix::symmetric_variable(6, l.x);
+        let (eps, tau_2) = (inst.margin, tau_2_max(&inst));
+        let bb = wind_outer(&sc);
+        let k = 2.0 / (R as f64 - 1.0);
+        let q0 = psi(&l, &sc, inst.tau_1, &xm, 3, 3).eval(&vals) * k
+            + psi(&l, &sc, inst.tau_1, &xm, 3, 6).eval(&vals)
+            + psi(&l, &sc, inst.tau_1, &xm, 6, 3).eval(&vals);
+        for (beta, q0) in [
+            (1.0, psi(&l, &sc, inst.tau_1, &xm, 3, 3).eval(&vals)),
+            (k + 2.0, q0),
+        ] {
+            let reduced = |q: &DMatrix<f64>| {
+                q + DMatrix::identity(8, 8) * eps + &bb * (beta * beta / (beta * tau_2 - eps))
+            };
+            let lmax0 = lambda_max(&reduced(&q0));
+            for delta in [1e-7, -1e-7] {
+                // lambda_max(reduced(q0 - s I)) = lmax0 - s = delta
+                let q = &q0 - DMatrix::identity(8, 8) * (lmax0 - delta);
+                assert!((lambda_max(&reduced(&q)) - delta).abs() < 1e-9);
+                let mut full = DMatrix::zeros(9, 9);
+                full.view_mut((0, 0), (8, 8)).copy_from(&q);
+                for r in 0..6 {
+                    full[(r, 8)] = beta * sc.b_w[r];
+                    full[(8, r)] = beta * sc.b_w[r];
+                }
+                full[(8, 8)] = -beta * tau_2;
+                let lmax_full = lambda_max(&(full + DMatrix::identity(9, 9) * eps));
+                assert_eq!(
+                    lmax_full > 0.0,
+                    delta > 0.0,
+                    "beta {beta}, delta {delta}: full lambda_max {lmax_full:e}"
+                );
+            }
+        }
+    }
 }

@@ -177,11 +177,12 @@ pub fn verify(
         ));
     }
 
+    // (19) belongs to the capacity problem too (docs/theorem1.md, "Wind capacity"); (20) only to gamma.
+    v.decay_19 = inst.tau_1 - inst.rho * cert.tau_2;
+    if v.decay_19 < half {
+        fail.push(format!("(19): tau_1 - rho tau_2 = {:.3e}", v.decay_19));
+    }
     if inst.objective == Objective::Gamma {
-        v.decay_19 = inst.tau_1 - inst.rho * cert.tau_2;
-        if v.decay_19 < half {
-            fail.push(format!("(19): tau_1 - rho tau_2 = {:.3e}", v.decay_19));
-        }
         let gamma = cert.gamma.unwrap_or(f64::NAN);
         let xc = &x * dm(&inst.c).transpose();
         v.output_20 = lambda_min(&blockdiag_scale(&sym2(&x, &xc, gamma), d));
