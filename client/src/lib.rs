@@ -2,6 +2,7 @@
 //! controller, locally (the PDC law in-process) or through the server's `Step` stream ([`remote`]); fleets of
 //! simulators against one server ([`fleet`]) and the in-process demo ([`demo`]).
 
+pub mod bench;
 pub mod demo;
 pub mod fleet;
 pub mod remote;

@@ -165,10 +165,11 @@ enum Command {
     /// The main job: dsas-server in-process (embedded store), the paper's three tests through its Step
     /// stream, plots and summaries in --out.
     Demo(DemoArgs),
-    /// Benchmarks against a server (not yet available).
+    /// Benchmarks against a server: `dsas bench step` (Step round trips against a bare tonic echo
+    /// floor, GetGainSet latency).
     Bench {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        rest: Vec<String>,
+        #[command(subcommand)]
+        command: dsas_client::bench::BenchCommand,
     },
 }
 
@@ -227,18 +228,8 @@ struct DemoArgs {
     scenarios: Vec<ScenarioArg>,
     #[command(flatten)]
     scenario_args: ScenarioArgs,
-    /// Write every N-th step to trace.csv (1 = every step).
-    #[arg(long, default_value_t = 1)]
-    trace_every: usize,
-    /// Skip the plots.
-    #[arg(long)]
-    no_plots: bool,
-    /// No progress bars or human report.
-    #[arg(long, short)]
-    quiet: bool,
-    /// Print the summaries as JSON on stdout.
-    #[arg(long)]
-    json: bool,
+    #[command(flatten)]
+    output: OutputArgs,
 }
 
 #[derive(Args, Debug)]
@@ -261,6 +252,13 @@ struct RunArgs {
     /// Local gain-set cache directory (default OUT/gain-sets; not used with --server).
     #[arg(long, value_name = "DIR", env = "DSAS_CACHE")]
     cache: Option<PathBuf>,
+    #[command(flatten)]
+    output: OutputArgs,
+}
+
+/// What a scenario run writes and prints.
+#[derive(Args, Debug, Clone)]
+struct OutputArgs {
     /// Write every N-th step to trace.csv (1 = every step).
     #[arg(long, default_value_t = 1)]
     trace_every: usize,
@@ -310,7 +308,7 @@ fn main() -> ExitCode {
         Command::Run(a) => cmd_run(a),
         Command::Fleet(a) => cmd_fleet(a),
         Command::Demo(a) => cmd_demo(a),
-        Command::Bench { .. } => Err(Failure::Other("dsas bench: not yet available".into())),
+        Command::Bench { command } => dsas_client::bench::run(command).map_err(Failure::Other),
     };
     match res {
         Ok(()) => ExitCode::SUCCESS,
@@ -435,10 +433,10 @@ fn cmd_run(a: RunArgs) -> Result<(), Failure> {
         .transpose()?;
     let out = Output {
         dir: a.out.clone(),
-        trace_every: a.trace_every,
-        plots: !a.no_plots,
+        trace_every: a.output.trace_every,
+        plots: !a.output.no_plots,
     };
-    let quiet = a.quiet || a.json;
+    let quiet = a.output.quiet || a.output.json;
     let mut summaries = Vec::new();
     for scn in &scns {
         let g = match &explicit {
@@ -514,7 +512,7 @@ fn cmd_run(a: RunArgs) -> Result<(), Failure> {
         }
         summaries.push(r.summary);
     }
-    if a.json {
+    if a.output.json {
         print_summaries_json(&summaries)?;
     }
     Ok(())
@@ -590,15 +588,15 @@ fn cmd_demo(a: DemoArgs) -> Result<(), Failure> {
         store: a.store.clone(),
         scenarios,
         scenario_options: a.scenario_args.options()?,
-        plots: !a.no_plots,
-        trace_every: a.trace_every.max(1),
+        plots: !a.output.no_plots,
+        trace_every: a.output.trace_every.max(1),
         realtime: a.scenario_args.realtime,
-        quiet: a.quiet || a.json,
+        quiet: a.output.quiet || a.output.json,
     };
     let r = run_demo(&opts)?;
-    if a.json {
+    if a.output.json {
         print_summaries_json(&r.summaries)?;
-    } else if !a.quiet {
+    } else if !a.output.quiet {
         println!(
             "dsas demo: {} scenarios through dsas-server's Step stream at {}; plots, traces and summaries in {}/",
             r.summaries.len(),

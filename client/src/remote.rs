@@ -147,6 +147,21 @@ impl Remote {
         &self.cfg.url
     }
 
+    /// Drive `fut` on this connection's runtime for at most `timeout`.
+    fn within<T>(
+        &self,
+        timeout: Duration,
+        fut: impl std::future::Future<Output = Result<T, String>>,
+    ) -> Result<T, String> {
+        match self
+            .rt
+            .block_on(async { tokio::time::timeout(timeout, fut).await })
+        {
+            Ok(r) => r,
+            Err(_) => Err(format!("no reply within {timeout:?}")),
+        }
+    }
+
     fn request<T>(&self, msg: T) -> Request<T> {
         let mut r = Request::new(msg);
         if let Some(a) = &self.auth {
@@ -339,14 +354,7 @@ impl RemoteController {
                 Err(s) => Err(format!("{}: {}", s.code(), s.message())),
             }
         };
-        match self
-            .remote
-            .rt
-            .block_on(async { tokio::time::timeout(timeout, fut).await })
-        {
-            Ok(r) => r,
-            Err(_) => Err(format!("no reply within {timeout:?}")),
-        }
+        self.remote.within(timeout, fut)
     }
 
     fn exchange(&mut self, req: pb::StepRequest) -> Result<pb::StepResponse, String> {
@@ -362,14 +370,7 @@ impl RemoteController {
                 Err(st) => Err(format!("{}: {}", st.code(), st.message())),
             }
         };
-        match self
-            .remote
-            .rt
-            .block_on(async { tokio::time::timeout(timeout, fut).await })
-        {
-            Ok(r) => r,
-            Err(_) => Err(format!("no reply within {timeout:?}")),
-        }
+        self.remote.within(timeout, fut)
     }
 
     fn output(resp: &pb::StepResponse) -> Result<LawOutput, String> {

@@ -3,6 +3,7 @@
 //! - [`v1`]: the generated messages, the `SharedControl` client
 //!   ([`v1::shared_control_client::SharedControlClient`]) and server
 //!   ([`v1::shared_control_server::SharedControlServer`]).
+//! - [`bench::v1`]: the benchmark's echo service `dsas.bench.v1.StepEcho` (client and server).
 //! - [`FILE_DESCRIPTOR_SET`]: the encoded `google.protobuf.FileDescriptorSet` of `dsas/v1/*.proto`,
 //!   for gRPC server reflection and for schema checks (proto3 JSON names).
 //!
@@ -13,6 +14,15 @@
 /// Package `dsas.v1`.
 pub mod v1 {
     tonic::include_proto!("dsas.v1");
+}
+
+/// Package `dsas.bench.v1`: the bare `StepEcho` stream that `dsas bench step` measures as its floor
+/// (same `dsas.v1` messages as `SharedControl/Step`). Not in [`FILE_DESCRIPTOR_SET`], not served by
+/// `dsas-server`.
+pub mod bench {
+    pub mod v1 {
+        include!(concat!(env!("OUT_DIR"), "/bench/dsas.bench.v1.rs"));
+    }
 }
 
 /// The encoded file descriptor set of every `dsas.v1` file.
