@@ -1,7 +1,7 @@
 //! The gain service without gRPC: the store, validation, single-flight synthesis on the blocking pool.
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;
 
 use dsas_control::canonical::canonical_bytes;
@@ -41,8 +41,17 @@ pub struct Core {
     flights: Mutex<HashMap<GainSetId, watch::Receiver<Option<FlightResult>>>>,
     synth_slots: Arc<Semaphore>,
     max_pending: usize,
+    /// Gain sets read from the store (checksummed and decoded), by id. A gain set never changes under
+    /// its id (the id is the hash of what produced it), so a copy can be served for as long as it is
+    /// held: a `GetGainSet` or a `Step` resolution that hits it touches neither the store nor the
+    /// blocking pool. Bounded by [`HOT_CAPACITY`].
+    hot: RwLock<HashMap<GainSetId, Arc<pb::GainSet>>>,
     pub metrics: Arc<Metrics>,
 }
+
+/// Gain sets held in memory (about 4.4 kB each encoded); when full the map is emptied and refills from
+/// the store.
+pub const HOT_CAPACITY: usize = 1024;
 
 /// Removes a flight from the map when its task ends, however it ends.
 struct FlightGuard {
@@ -89,6 +98,7 @@ impl Core {
             flights: Mutex::new(HashMap::new()),
             synth_slots: Arc::new(Semaphore::new(max_concurrent_syntheses.max(1))),
             max_pending: max_pending.max(1),
+            hot: RwLock::new(HashMap::new()),
             metrics,
         })
     }
@@ -117,18 +127,38 @@ impl Core {
             .map_err(|e| ServiceError::Internal(format!("blocking task failed: {e}")))?
     }
 
+    fn hot_get(&self, id: &GainSetId) -> Option<Arc<pb::GainSet>> {
+        self.hot.read().ok()?.get(id).cloned()
+    }
+
+    fn hot_put(&self, id: GainSetId, g: Arc<pb::GainSet>) {
+        if let Ok(mut m) = self.hot.write() {
+            if m.len() >= HOT_CAPACITY {
+                m.clear();
+            }
+            m.insert(id, g);
+        }
+    }
+
     /// The stored gain set `id`; `Ok(None)` if there is none.
-    pub async fn lookup(&self, id: GainSetId) -> Result<Option<pb::GainSet>, ServiceError> {
+    pub async fn lookup(&self, id: GainSetId) -> Result<Option<Arc<pb::GainSet>>, ServiceError> {
+        if let Some(g) = self.hot_get(&id) {
+            return Ok(Some(g));
+        }
         let store = self.store().await?;
-        Self::blocking(move || match store.get(&id)? {
+        let g = Self::blocking(move || match store.get(&id)? {
             None => Ok(None),
-            Some(bytes) => decode_gain_set(&id, &bytes).map(Some),
+            Some(bytes) => decode_gain_set(&id, &bytes).map(|g| Some(Arc::new(g))),
         })
-        .await
+        .await?;
+        if let Some(g) = &g {
+            self.hot_put(id, g.clone());
+        }
+        Ok(g)
     }
 
     /// `GetGainSet`.
-    pub async fn get(&self, id: GainSetId) -> Result<pb::GainSet, ServiceError> {
+    pub async fn get(&self, id: GainSetId) -> Result<Arc<pb::GainSet>, ServiceError> {
         self.lookup(id)
             .await?
             .ok_or_else(|| ServiceError::NotFound(id.to_hex()))
@@ -202,7 +232,7 @@ impl Core {
 
     /// The stored gain set `id`, treating a corrupt or undecodable record as absent (it is logged, and
     /// the next put replaces it).
-    async fn lookup_usable(&self, id: GainSetId) -> Result<Option<pb::GainSet>, ServiceError> {
+    async fn lookup_usable(&self, id: GainSetId) -> Result<Option<Arc<pb::GainSet>>, ServiceError> {
         match self.lookup(id).await {
             Err(e) if e.code() == tonic::Code::DataLoss => {
                 warn!(gain_set_id = %id, error = %e, "stored gain set unusable; synthesising again");
@@ -231,7 +261,9 @@ impl Core {
         let bytes = g.encode_to_vec();
         Self::blocking(move || Ok(store.put(&id, &bytes)?)).await?;
         info!(gain_set_id = %id, from = %base.id, "gain set derived from its Theorem 1 twin (activity parameters only)");
-        Ok(Arc::new(g))
+        let g = Arc::new(g);
+        self.hot_put(id, g.clone());
+        Ok(g)
     }
 
     /// `Synthesize`: validate, answer a hit from the store, otherwise join or start the one synthesis
@@ -250,7 +282,7 @@ impl Core {
         let id = GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(&problem));
         if let Some(g) = self.lookup_usable(id).await? {
             self.metrics.gain_cache_hits.inc();
-            return Ok((Arc::new(g), true));
+            return Ok((g, true));
         }
         let base_problem = theorem_problem(&problem);
         let base_id = GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(&base_problem));
@@ -324,7 +356,7 @@ impl Core {
             .map_err(|_| ServiceError::Unavailable("server is shutting down".into()))?;
         let store = self.store().await?;
         let metrics = self.metrics.clone();
-        Self::blocking(move || {
+        let result = Self::blocking(move || {
             // A flight that ended just before this one was created may have stored it already.
             if let Ok(Some(bytes)) = store.get(&id) {
                 if let Ok(g) = decode_gain_set(&id, &bytes) {
@@ -359,6 +391,46 @@ impl Core {
             );
             Ok((Arc::new(g), false))
         })
-        .await
+        .await;
+        if let Ok((g, _)) = &result {
+            self.hot_put(id, g.clone());
+        }
+        result
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn core_on(store: GainStore) -> Arc<Core> {
+        let (_tx, rx) = watch::channel(StoreState::Open(store));
+        Core::new(rx, 1, 4, Arc::new(Metrics::new()))
+    }
+
+    /// A gain set read once is served from memory: the same decoded value, even after its record is gone
+    /// from the store (it cannot change under its id); an id never stored is still `NotFound`.
+    #[tokio::test]
+    async fn a_gain_set_read_once_is_served_from_memory() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = GainStore::open(dir.path()).unwrap();
+        let id = GainSetId::derive("test", b"a");
+        let g = pb::GainSet {
+            id: id.to_hex(),
+            gamma: 0.05,
+            ..Default::default()
+        };
+        store.put(&id, &g.encode_to_vec()).unwrap();
+        let core = core_on(store.clone());
+
+        let first = core.get(id).await.unwrap();
+        assert_eq!(*first, g);
+        store.remove(&id).unwrap();
+        let second = core.get(id).await.unwrap();
+        assert!(Arc::ptr_eq(&first, &second));
+
+        let other = GainSetId::derive("test", b"b");
+        let e = core.get(other).await.unwrap_err();
+        assert_eq!(e.code(), tonic::Code::NotFound);
     }
 }

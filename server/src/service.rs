@@ -59,7 +59,9 @@ impl SharedControl for SharedControlService {
         request: Request<pb::GetGainSetRequest>,
     ) -> Result<Response<pb::GainSet>, Status> {
         let id = parse_id("id", &request.get_ref().id)?;
-        Ok(Response::new(self.core.get(id).await?))
+        Ok(Response::new(Arc::unwrap_or_clone(
+            self.core.get(id).await?,
+        )))
     }
 
     async fn list_gain_sets(
