@@ -25,11 +25,13 @@ $(VENV)/.installed: tools/requirements.txt
 	touch $@
 
 demo: deps
-	cargo run --release -q -p dsas-client --bin dsas -- run paper --local --out dsas-out
+	cargo run --release -q -p dsas-client --bin dsas -- demo --out dsas-out
 
 test: deps
 	cargo build --workspace --all-targets
 	cargo test --workspace -- --test-threads 2
+	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml
+	tests/containers/e2e.sh
 
 lint:
 	cargo fmt --all -- --check
@@ -39,9 +41,11 @@ bench: deps
 	cargo bench -p dsas-control --bench pdc
 	tools/bench_synthesis.sh 3
 
-# Deployment checks (issue 5): the Kubernetes manifests against the API schemas, then the containerised
-# end-to-end test (tests/containers/e2e.sh: images from the dev binaries, one server container and ten
-# simulators on a compose network, a server kill and restart). It skips only without a Docker engine.
+# Deployment checks (issue 5), also the last steps of `make test`: the Kubernetes manifests against the
+# API schemas bundled with kubernetes-validate (offline), then the containerised end-to-end test
+# (tests/containers/e2e.sh: images from the dev binaries, one server container and eight simulators on a
+# compose network, a server kill and replacement; about 2 to 2.5 minutes). It skips only without a Docker
+# engine.
 .PHONY: container-test
 container-test: deps
 	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml

@@ -18,19 +18,20 @@
 # chrooted into its root filesystem, so an image whose libraries are incomplete fails to build.
 
 ARG BASE_IMAGE=docker.io/library/rust:1.95-bookworm
+# The legacy builder keeps every stage's steps as (untagged) cache images; a script that builds throwaway
+# images sets this label on all of them, to remove them afterwards even after an interrupted build
+# (tests/containers/e2e.sh). Empty by default.
+ARG BUILD_LABEL=
 
 FROM ${BASE_IMAGE} AS builder
 # A directory of the build context holding dsas-server and dsas built on a Debian bookworm host (e.g.
 # target/release or target/debug; the root .dockerignore lets only these binaries of target/ in).
 # Empty: compile here (needs a Rust toolchain in BASE_IMAGE and Debian's apt sources).
 ARG PREBUILT=
-# The legacy builder keeps this stage's image (untagged) as cache; a script that builds throwaway images
-# labels it to remove it afterwards (tests/containers/e2e.sh).
-ARG BUILD_LABEL=
+ARG BUILD_LABEL
 LABEL org.dsas.build=${BUILD_LABEL}
-WORKDIR /src
 COPY . /src
-RUN set -eu; \
+RUN set -eu; cd /src; \
     if [ -n "$PREBUILT" ]; then \
       bin="/src/$PREBUILT"; \
       for b in dsas-server dsas; do \
@@ -50,6 +51,8 @@ RUN set -eu; \
 
 # The simulator: `docker run --rm dsas-client run paper --server http://HOST:50051 --out /out`.
 FROM scratch AS client
+ARG BUILD_LABEL
+LABEL org.dsas.build=${BUILD_LABEL}
 COPY --from=builder /rootfs/client /
 USER 10001:10001
 WORKDIR /out
@@ -61,6 +64,8 @@ CMD ["--help"]
 # The gain service (last, so that it is the default target). The store lives on the volume; the gRPC and
 # metrics listeners bind all interfaces of the container.
 FROM scratch AS server
+ARG BUILD_LABEL
+LABEL org.dsas.build=${BUILD_LABEL}
 COPY --from=builder /rootfs/server /
 USER 10001:10001
 ENV DSAS_LISTEN=0.0.0.0:50051 \

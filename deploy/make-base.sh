@@ -5,8 +5,10 @@
 #
 #   deploy/make-base.sh [IMAGE]      # default dsas-base:bookworm; FORCE=1 remakes an existing image
 #
-# Idempotent: an existing IMAGE is kept. Measured here (2 cores, deb.debian.org): about 27 s with the
-# chroot on tmpfs (/dev/shm), about 60 s on the disk; see deploy/README.md.
+# Cached by tag: an existing IMAGE made by this very script (its label org.dsas.base.recipe is the hash of
+# this file) is kept; one made by another version of the script is remade, and the old image removed.
+# Measured here (2 cores, deb.debian.org, chroot on tmpfs): about 20 s, `docker import` included; see
+# deploy/README.md.
 set -euo pipefail
 
 IMAGE=${1:-dsas-base:bookworm}
@@ -16,17 +18,26 @@ MIRROR=${DSAS_DEBIAN_MIRROR:-http://deb.debian.org/debian}
 # the binaries (ldd finds them there and deploy/rootfs.sh copies them), the client's plot font, and
 # binutils: rootfs.sh strips the debug info of host-built binaries (dsas-server: 80 MB -> 16 MB in dev).
 PACKAGES=libopenblas0-pthread,fonts-dejavu-core,binutils
+RECIPE=$(sha256sum "$0" | cut -c1-16)
 
-if docker image inspect "$IMAGE" >/dev/null 2>&1 && [ -z "${FORCE:-}" ]; then
-  echo "make-base: $IMAGE exists (FORCE=1 remakes it)"
-  exit 0
+old=$(docker image inspect -f '{{.Id}} {{with .Config.Labels}}{{index . "org.dsas.base.recipe"}}{{end}}' "$IMAGE" \
+  2>/dev/null || true)
+if [ -n "$old" ] && [ -z "${FORCE:-}" ]; then
+  if [ "${old#* }" = "$RECIPE" ]; then
+    echo "make-base: $IMAGE exists (recipe $RECIPE; FORCE=1 remakes it)"
+    exit 0
+  fi
+  echo "make-base: $IMAGE was made by another version of make-base.sh (recipe '${old#* }'): remaking it"
 fi
 
+sudo=""; [ "$(id -u)" = 0 ] || sudo=sudo
 if ! command -v mmdebstrap >/dev/null 2>&1; then
-  sudo=""; [ "$(id -u)" = 0 ] || sudo=sudo
   echo "make-base: installing mmdebstrap"
-  $sudo apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq mmdebstrap >/dev/null
+  # The package lists are usually fresh (make deps updated them); update only when the install fails.
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq mmdebstrap >/dev/null 2>&1 || {
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq mmdebstrap >/dev/null
+  }
 fi
 
 # dpkg's fsyncs dominate on a virtual disk: build on tmpfs when there is one.
@@ -35,14 +46,26 @@ if [ -d /dev/shm ] && [ -w /dev/shm ]; then parent=/dev/shm; fi
 work=$(mktemp -d "$parent/dsas-base.XXXXXX")
 trap 'rm -rf "$work"' EXIT
 
+# Merged /usr by the hook (symlinks and usr-is-merged) rather than by the usrmerge package, which would
+# pull in perl. Documentation is deleted at the end rather than excluded by dpkg path-exclude options:
+# with those, mmdebstrap filters every essential package through a Python tar filter (38 s instead of 18).
+hooks=()
+if [ -d /usr/share/mmdebstrap/hooks/merged-usr ]; then
+  hooks=(--hook-dir=/usr/share/mmdebstrap/hooks/merged-usr)
+fi
 start=$(date +%s)
-TMPDIR=$work mmdebstrap --quiet --variant=essential --include="$PACKAGES" \
+# Its output (the hooks' dpkg runs are not quiet) only when it fails.
+TMPDIR=$work mmdebstrap --quiet --variant=essential --include="$PACKAGES" "${hooks[@]}" \
   --dpkgopt=force-unsafe-io \
-  --dpkgopt='path-exclude=/usr/share/doc/*' --dpkgopt='path-exclude=/usr/share/man/*' \
-  --dpkgopt='path-exclude=/usr/share/locale/*' --dpkgopt='path-exclude=/usr/share/info/*' \
-  "$SUITE" "$work/rootfs.tar" "$MIRROR"
+  --customize-hook='rm -rf "$1"/usr/share/doc "$1"/usr/share/man "$1"/usr/share/info "$1"/usr/share/locale' \
+  "$SUITE" "$work/rootfs.tar" "$MIRROR" >"$work/mmdebstrap.log" 2>&1 \
+  || { cat "$work/mmdebstrap.log" >&2; echo "make-base: mmdebstrap failed" >&2; exit 1; }
 # The tarball is complete before anything is imported: a failed bootstrap never leaves an image behind.
-docker import --change 'CMD ["/bin/sh"]' \
+docker import --change 'CMD ["/bin/sh"]' --change "LABEL org.dsas.base.recipe=$RECIPE" \
   --message "dsas builder base: mmdebstrap $SUITE essential + $PACKAGES" \
   "$work/rootfs.tar" "$IMAGE" >/dev/null
-echo "make-base: $IMAGE made in $(( $(date +%s) - start )) s"
+# The image this one replaces (now untagged), unless something still uses it.
+if [ -n "$old" ] && [ "${old%% *}" != "$(docker image inspect -f '{{.Id}}' "$IMAGE")" ]; then
+  docker rmi "${old%% *}" >/dev/null 2>&1 || true
+fi
+echo "make-base: $IMAGE made in $(( $(date +%s) - start )) s (recipe $RECIPE)"

@@ -1,26 +1,33 @@
 #!/usr/bin/env bash
-# Containerised end-to-end test (issue 5): one dsas-server container and a fleet of simulator containers
-# (deploy/compose.yaml: sim1..sim8 running the paper's three scenarios, and with the profile "mixed" a
-# `dsas fleet` container driving two vehicles, so that two distinct gain sets are in play) over a compose
-# network. It checks
-#   - the server synthesised exactly once per distinct gain set (dsas_syntheses_total == 2, no failure),
-#   - after `docker kill` of the server mid-run, the simulators kept driving (driver-only torque) and
-#     reported it (controller_outage_steps > 0), reconnected to the server restarted on the same volume
-#     (controller_reconnects >= 1), and finished with exit 0 and every scenario's summary,
-#   - the restarted server answered from its store: no synthesis (dsas_syntheses_total == 0 after the
-#     restart) and a cache hit for a client that asks after the restart.
+# Containerised end-to-end test (issue 5): one dsas-server container and eight simulator containers
+# (deploy/compose.yaml, with tests/containers/compose.e2e.yaml on top) on a compose network, each
+# simulator running the paper's three scenarios through the server's Step stream. Two Theorem 1 designs
+# are in play (A for sim1-sim4, B for sim5-sim8; one tau_1 candidate each, so each solves in about half the
+# time of the default design, which tries three and keeps A's).
+# It checks
+#   - the server synthesised exactly once per distinct gain set (dsas_syntheses_total == 2, no failure)
+#     although eight clients asked at once, and its gain set equals a synthesis on the host,
+#   - after `docker kill` of the server mid-run, the simulators kept driving (driver-only torque),
+#     reconnected to a new server container started on the same store volume, reported the outage
+#     (controller_outage_steps > 0, controller_reconnects >= 1) and finished with exit 0 and every summary,
+#   - the new server answered from its store: no synthesis after the restart (dsas_syntheses_total == 0),
+#     also for a client that asks after the restart.
 #
 #   tests/containers/e2e.sh            # uses the binaries in target/debug (cargo build --workspace)
 #
-# Environment: DSAS_E2E_BIN_DIR (default target/debug, inside the repository), DSAS_E2E_TIMEOUT (the
-# whole run, s, default 900), DSAS_E2E_REALTIME (pace of the simulators, default 5: the 90 + 55 + 80 s of
-# simulated driving take 45 s), DSAS_E2E_KEEP=1 keeps the output directory.
+# Environment: DSAS_E2E_BIN_DIR (default target/debug: dsas-server and dsas), DSAS_E2E_TIMEOUT (the
+# whole run, s, default 600), DSAS_E2E_REALTIME (pace of the simulators, default 8, an upper bound: the
+# 90 + 55 + 80 s of simulated driving would take 28 s, but CPU-bound on 2 cores they reach 3-4x; at the
+# pace, the 2-4 s server replacement must stay within the 90 s wind gust), DSAS_E2E_BASE_IMAGE (default
+# dsas-base:bookworm, made by deploy/make-base.sh and kept between runs), DSAS_E2E_KEEP=1 keeps the output
+# directory,
+# DSAS_E2E_FAIL_AFTER=N fails on purpose after the N-th passed check (to test the teardown).
 # Skips (exit 0, "SKIP: ...") only when there is no Docker engine; fails on anything else.
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 cd "$ROOT"
-LIMIT=${DSAS_E2E_TIMEOUT:-900}
+LIMIT=${DSAS_E2E_TIMEOUT:-600}
 
 # The whole run under one bound: re-run this script under timeout(1), which signals the whole process
 # group; the EXIT trap below then tears the project down (within --kill-after).
@@ -38,6 +45,12 @@ if [ -z "${DSAS_E2E_BOUNDED:-}" ]; then
     echo "FAIL: docker info did not answer in 30 s (engine hung?)" >&2
     exit 1
   elif [ $rc != 0 ]; then
+    case $info in
+      *[Pp]ermission\ denied*)
+        echo "FAIL: there is a Docker engine but $(id -un) may not use it ($info)" >&2
+        exit 1
+        ;;
+    esac
     echo "SKIP: no Docker engine ($info): the containerised end-to-end test did not run"
     exit 0
   fi
@@ -48,10 +61,14 @@ fi
 T0=$(date +%s)
 PASSED=0
 log() { printf '[e2e %4ss] %s\n' "$(( $(date +%s) - T0 ))" "$*"; }
-pass() { PASSED=$((PASSED + 1)); log "ok: $*"; }
 fail() {
   log "FAIL: $*" >&2
   exit 1
+}
+pass() {
+  PASSED=$((PASSED + 1))
+  log "ok: $*"
+  [ "${DSAS_E2E_FAIL_AFTER:-}" != "$PASSED" ] || fail "induced failure after check $PASSED (DSAS_E2E_FAIL_AFTER)"
 }
 
 command -v docker-compose >/dev/null 2>&1 || fail "docker-compose (v1) is not installed"
@@ -62,56 +79,78 @@ BIN_DIR=${DSAS_E2E_BIN_DIR:-target/debug}
 for b in dsas-server dsas; do
   [ -x "$BIN_DIR/$b" ] || fail "$BIN_DIR/$b is missing: build first (cargo build --workspace --all-targets)"
 done
-case $BIN_DIR in
-  /*|../*) fail "DSAS_E2E_BIN_DIR must be a path inside the repository (the build context)" ;;
-esac
 
 PROJECT="dsas-e2e-$$-$(date +%s)"
 SERVER_IMAGE="dsas-e2e-server:$PROJECT"
 CLIENT_IMAGE="dsas-e2e-client:$PROJECT"
+BASE_IMAGE=${DSAS_E2E_BASE_IMAGE:-dsas-base:bookworm}
 OUT=$(mktemp -d /tmp/dsas-e2e.XXXXXX)
-REALTIME=${DSAS_E2E_REALTIME:-5}
+CTX=$(mktemp -d /tmp/dsas-e2e-context.XXXXXX)
+REALTIME=${DSAS_E2E_REALTIME:-8}
 SIMS=(sim1 sim2 sim3 sim4 sim5 sim6 sim7 sim8)
-FLEET_CLIENTS=2
-# 8 paper simulators and the 2 fleet clients all use the default problem except fleet client 1
-# (Table 1 + 100 kg); the lane change's gain set differs only in T_d,max of (11), which the server
-# derives from the default synthesis: two Theorem 1 problems in all.
-EXPECTED_SYNTHESES=2
+# The two designs (tests/containers/compose.e2e.yaml: A for sim1-sim4, B for sim5-sim8). Each simulator's
+# three scenarios need one Theorem 1 problem: the lane change's differs only in T_d,max of (11), which the
+# server derives from the same synthesis (control::retarget).
+DESIGNS=(a b)
+declare -A TAU1=([a]=0.5 [b]=0.8)
+EXPECTED_SYNTHESES=${#DESIGNS[@]}
 
 export COMPOSE_PROJECT_NAME=$PROJECT
-export COMPOSE_PROFILES=mixed
+unset COMPOSE_PROFILES COMPOSE_FILE
 export DSAS_SERVER_IMAGE=$SERVER_IMAGE DSAS_CLIENT_IMAGE=$CLIENT_IMAGE
 export DSAS_GRPC_PUBLISH=127.0.0.1: DSAS_METRICS_PUBLISH=127.0.0.1:
 export DSAS_OUT=$OUT
-export DSAS_RUN_ARGS="--realtime $REALTIME --no-plots" DSAS_FLEET_ARGS="--realtime $REALTIME"
-compose() { timeout 300 docker-compose -f "$ROOT/deploy/compose.yaml" --ansi never "$@"; }
+# A connect timeout above the client's 2 s default: on a machine loaded by compilations (load 12 on 2
+# cores seen here) a connection at a scenario's start took longer, and the client does not retry that one.
+# Reconnection backoff capped at 0.5 s (default 2 s), so that the simulators are back on the new server
+# soon after it listens. Every 100th step in trace.csv: at every step the eight simulators would write
+# 680 MB of CSV; the summaries (what is checked) are computed over every step either way.
+CONNECT="--connect-timeout-ms 10000"
+export DSAS_RUN_ARGS="--realtime $REALTIME --no-plots --trace-every 100 --max-backoff-ms 500 $CONNECT"
+COMPOSE_FILES=(-f "$ROOT/deploy/compose.yaml" -f "$ROOT/tests/containers/compose.e2e.yaml")
+compose() { timeout 120 docker-compose "${COMPOSE_FILES[@]}" --ansi never "$@"; }
+LABEL_FILTER="label=com.docker.compose.project=$PROJECT"
 
 cleanup() {
-  local rc=$?
+  local rc=$? left
   trap - EXIT INT TERM
-  if [ $rc != 0 ]; then
+  set +e
+  # The host syntheses, if still running.
+  left=$(jobs -p)
+  [ -z "$left" ] || kill $left 2>/dev/null
+  if [ $rc != 0 ] && [ -n "${SERVER:-}" ]; then
     log "failed (exit $rc); server log tail:"
-    timeout 30 docker-compose -f "$ROOT/deploy/compose.yaml" logs --no-color --tail 30 server 2>&1 | sed 's/^/    /' || true
+    timeout 30 docker logs --tail 30 "$SERVER" 2>&1 | sed 's/^/    /'
   fi
   log "tearing down $PROJECT"
-  timeout 120 docker-compose -f "$ROOT/deploy/compose.yaml" --ansi never down --volumes --remove-orphans --timeout 5 \
+  # Containers first, killed (the run is over; nothing to drain), then what compose made for the project.
+  left=$(timeout 30 docker ps -aq --filter "$LABEL_FILTER" 2>/dev/null)
+  [ -z "$left" ] || timeout 60 docker rm -f -v $left >/dev/null 2>&1
+  timeout 60 docker-compose "${COMPOSE_FILES[@]}" --ansi never down --volumes --remove-orphans --timeout 1 \
     >/dev/null 2>&1 || log "warning: docker-compose down failed"
   # Anything left with the project's label (e.g. after a failed down).
-  local left
-  left=$(docker ps -aq --filter "label=com.docker.compose.project=$PROJECT" 2>/dev/null || true)
-  [ -z "$left" ] || docker rm -f $left >/dev/null 2>&1 || true
-  left=$(docker volume ls -q --filter "label=com.docker.compose.project=$PROJECT" 2>/dev/null || true)
-  [ -z "$left" ] || docker volume rm -f $left >/dev/null 2>&1 || true
-  left=$(docker network ls -q --filter "label=com.docker.compose.project=$PROJECT" 2>/dev/null || true)
-  [ -z "$left" ] || docker network rm $left >/dev/null 2>&1 || true
-  docker rmi "$SERVER_IMAGE" "$CLIENT_IMAGE" >/dev/null 2>&1 || true
-  # The builder stage's untagged image (the binaries and the assembled root filesystems).
-  docker image prune -f --filter "label=org.dsas.build=$PROJECT" >/dev/null 2>&1 || true
+  left=$(timeout 30 docker ps -aq --filter "$LABEL_FILTER" 2>/dev/null)
+  [ -z "$left" ] || timeout 60 docker rm -f -v $left >/dev/null 2>&1
+  left=$(timeout 30 docker volume ls -q --filter "$LABEL_FILTER" 2>/dev/null)
+  [ -z "$left" ] || timeout 30 docker volume rm -f $left >/dev/null 2>&1
+  left=$(timeout 30 docker network ls -q --filter "$LABEL_FILTER" 2>/dev/null)
+  [ -z "$left" ] || timeout 30 docker network rm $left >/dev/null 2>&1
+  # The two images, then every untagged step image of the build (each stage carries the label, also
+  # when the build was interrupted). The base image stays: it is the cache of deploy/make-base.sh.
+  timeout 60 docker rmi "$SERVER_IMAGE" "$CLIENT_IMAGE" >/dev/null 2>&1
+  timeout 60 docker image prune -f --filter "label=org.dsas.build=$PROJECT" >/dev/null 2>&1
+  rm -rf "$CTX"
   if [ -n "${DSAS_E2E_KEEP:-}" ]; then
     log "output kept in $OUT"
   else
-    rm -rf "$OUT"
+    # The simulators wrote as uid 10001: without root, hand their files back through a container.
+    if [ "$(id -u)" != 0 ] && [ -n "$(find "$OUT" ! -user "$(id -u)" -print -quit 2>/dev/null)" ]; then
+      timeout 60 docker run --rm --network none -v "$OUT:/o" "$BASE_IMAGE" chown -R "$(id -u):$(id -g)" /o \
+        >/dev/null 2>&1
+    fi
+    rm -rf "$OUT" || log "warning: could not remove $OUT"
   fi
+  log "done ($(( $(date +%s) - T0 )) s in all)"
   exit $rc
 }
 trap cleanup EXIT
@@ -120,23 +159,55 @@ trap 'log "timed out or terminated"; exit 124' TERM
 
 # The simulators run as uid 10001 and write their summaries here.
 if [ "$(id -u)" = 0 ]; then chown 10001:10001 "$OUT"; else chmod 0777 "$OUT"; fi
+compose config -q || fail "deploy/compose.yaml with tests/containers/compose.e2e.yaml does not validate"
+
+# --- the two gain sets on the host, while the images build ---------------------------------------------
+# The simulators name their problem by these files (compose.e2e.yaml); the server's syntheses must give
+# the same gain sets.
+declare -A SYNTH_PID=()
+for d in "${DESIGNS[@]}"; do
+  echo "{\"design\": {\"tau1Candidates\": [${TAU1[$d]}]}}" >"$OUT/problem-$d.json"
+  "$BIN_DIR/dsas" synth --local --problem "$OUT/problem-$d.json" --out "$OUT/gain-set-$d.json" \
+    >"$OUT/host-synth-$d.log" 2>&1 &
+  SYNTH_PID[$d]=$!
+done
 
 # --- images -------------------------------------------------------------------------------------------
-timeout 300 "$ROOT/deploy/make-base.sh" dsas-base:bookworm
-for target in server client; do
+timeout 300 "$ROOT/deploy/make-base.sh" "$BASE_IMAGE" || fail "deploy/make-base.sh $BASE_IMAGE"
+log "base image $BASE_IMAGE ready"
+# The build context: what the builder stage's prebuilt branch reads (deploy/rootfs.sh and the two
+# binaries, in bin/), the binaries already stripped of debug info as rootfs.sh would strip them. The
+# repository root as context (deploy/README.md) would send the unstripped binaries, and those of
+# target/release too when they exist (170 to 340 MB): 6 to 10 s more on this machine's fuse-overlayfs.
+mkdir -p "$CTX/deploy" "$CTX/bin"
+cp deploy/rootfs.sh "$CTX/deploy/"
+for b in dsas-server dsas; do
+  strip --strip-debug -o "$CTX/bin/$b" "$BIN_DIR/$b" 2>/dev/null || cp "$BIN_DIR/$b" "$CTX/bin/$b"
+done
+# The client first: building the server target builds the client stage too (legacy builder), so this
+# order builds each stage once.
+for target in client server; do
   image=$SERVER_IMAGE
   [ $target = server ] || image=$CLIENT_IMAGE
-  log "building $image (target $target, binaries from $BIN_DIR)"
-  timeout 600 docker build -q -f deploy/Dockerfile --target $target -t "$image" \
-    --build-arg BASE_IMAGE=dsas-base:bookworm --build-arg PREBUILT="$BIN_DIR" --build-arg BUILD_LABEL="$PROJECT" . >/dev/null 2>"$OUT/build.err" \
-    || { cat "$OUT/build.err" >&2; fail "docker build of the $target image"; }
+  timeout 300 docker build -q --force-rm -f deploy/Dockerfile --target $target -t "$image" \
+    --build-arg BASE_IMAGE="$BASE_IMAGE" --build-arg PREBUILT=bin --build-arg BUILD_LABEL="$PROJECT" "$CTX" \
+    >/dev/null 2>"$OUT/build.err" \
+    || { grep -v -e DEPRECATED -e buildx -e '^ *$' "$OUT/build.err" >&2; fail "docker build of the $target image"; }
 done
-user=$(docker image inspect -f '{{.Config.User}}' "$SERVER_IMAGE")
-[ "$user" = 10001:10001 ] || fail "server image user is '$user', not the unprivileged 10001:10001"
-pass "images built ($(docker image inspect -f '{{.Size}}' "$SERVER_IMAGE" | awk '{printf "%.0f MB", $1/1e6}') server, $(docker image inspect -f '{{.Size}}' "$CLIENT_IMAGE" | awk '{printf "%.0f MB", $1/1e6}') client), non-root"
+for image in "$SERVER_IMAGE" "$CLIENT_IMAGE"; do
+  user=$(docker image inspect -f '{{.Config.User}}' "$image")
+  [ "$user" = 10001:10001 ] || fail "$image runs as '$user', not the unprivileged 10001:10001"
+done
+pass "images built ($(docker image inspect -f '{{.Size}}' "$SERVER_IMAGE" | awk '{printf "%.0f MB", $1/1e6}') server, $(docker image inspect -f '{{.Size}}' "$CLIENT_IMAGE" | awk '{printf "%.0f MB", $1/1e6}') client), both run as 10001:10001"
+
+for d in "${DESIGNS[@]}"; do
+  wait "${SYNTH_PID[$d]}" || { cat "$OUT/host-synth-$d.log" >&2; fail "host synthesis of design $d"; }
+done
+log "host syntheses done"
 
 # --- helpers ------------------------------------------------------------------------------------------
-server_cid() { compose ps -q server; }
+# cid SERVICE: the id of the service's container (without docker-compose: each of its calls costs ~1 s).
+cid() { docker ps -aq --filter "$LABEL_FILTER" --filter "label=com.docker.compose.service=$1"; }
 wait_healthy() {
   local cid=$1 deadline=$(( $(date +%s) + $2 )) st
   while :; do
@@ -147,14 +218,16 @@ wait_healthy() {
       *) fail "server container is '$st'" ;;
     esac
     [ "$(date +%s)" -lt "$deadline" ] || fail "server not healthy after $2 s ($st)"
-    sleep 1
+    sleep 0.5
   done
 }
 METRICS_URL=
-find_metrics() {
+GRPC_ADDR=
+find_ports() {
   local hp
   hp=$(docker port "$1" 9464/tcp | grep -m1 '^127\.0\.0\.1:') || fail "metrics port not published on loopback"
   METRICS_URL="http://$hp/metrics"
+  GRPC_ADDR=$(docker port "$1" 50051/tcp | grep -m1 '^127\.0\.0\.1:') || fail "gRPC port not published on loopback"
 }
 # metric NAME: the sum over its series (counters and gauges), or empty when the server cannot be read.
 metric() {
@@ -163,86 +236,120 @@ metric() {
 }
 # The simulator containers (their ids, once started) and how many still run.
 declare -A CID=()
-sim_states() { docker inspect -f '{{.State.Status}} {{.State.ExitCode}}' "${CID[@]}"; }
-running_sims() { sim_states | grep -c '^running' || true; }
+running_sims() { docker inspect -f '{{.State.Status}}' "${CID[@]}" | grep -c '^running' || true; }
 sim_exit_codes() {
   local s
-  for s in "${!CID[@]}"; do echo "$s $(docker inspect -f '{{.State.Status}} {{.State.ExitCode}}' "${CID[$s]}")"; done
+  for s in "${SIMS[@]}"; do echo "$s $(docker inspect -f '{{.State.Status}} {{.State.ExitCode}}' "${CID[$s]}")"; done
+}
+sim_failure() {
+  sim_exit_codes >&2
+  local s
+  for s in "${SIMS[@]}"; do docker logs --tail 5 "${CID[$s]}" 2>&1 | sed "s/^/    $s: /" >&2 || true; done
+  fail "$1"
 }
 
 # --- server -------------------------------------------------------------------------------------------
-compose config -q || fail "deploy/compose.yaml does not validate"
 log "starting project $PROJECT: the server"
 compose up -d --no-build server >/dev/null 2>&1 || fail "docker-compose up server"
-SERVER=$(server_cid)
+SERVER=$(cid server)
+[ -n "$SERVER" ] || fail "no server container"
 wait_healthy "$SERVER" 60
-find_metrics "$SERVER"
+find_ports "$SERVER"
 [ "$(metric dsas_syntheses_total)" = 0 ] || fail "a fresh server reports syntheses"
-pass "server healthy (dsas-server healthcheck), metrics at $METRICS_URL"
+pass "server healthy (dsas-server healthcheck), gRPC at $GRPC_ADDR, metrics at $METRICS_URL"
 
-# --- the fleet: 8 paper simulators and a 2-vehicle fleet ------------------------------------------------
-STREAMS=$(( ${#SIMS[@]} + FLEET_CLIENTS ))
-log "starting ${#SIMS[@]} simulators and a $FLEET_CLIENTS-client fleet (realtime x$REALTIME)"
-compose up -d --no-build --no-deps "${SIMS[@]}" fleet >/dev/null 2>&1 || fail "docker-compose up simulators"
-for s in "${SIMS[@]}" fleet; do
-  CID[$s]=$(compose ps -q "$s")
+# --- the fleet: 8 simulators, two designs ---------------------------------------------------------------
+NSIM=${#SIMS[@]}
+log "starting $NSIM simulators (designs ${DESIGNS[*]}, realtime x$REALTIME)"
+compose up -d --no-build --no-deps "${SIMS[@]}" >/dev/null 2>&1 || fail "docker-compose up simulators"
+for s in "${SIMS[@]}"; do
+  CID[$s]=$(cid "$s")
   [ -n "${CID[$s]}" ] || fail "no container for $s"
 done
-NSIM=${#CID[@]}
 # Wait for the syntheses, then for every simulator to be streaming.
-deadline=$(( $(date +%s) + 480 ))
+t=$(date +%s)
+deadline=$(( t + 240 ))
+# (curl every 0.25 s, the docker CLI only every 2 s: the syntheses and simulators need the CPU.)
+n=0
 while :; do
   active=$(metric dsas_active_streams)
-  [ "${active:-0}" -ge "$STREAMS" ] && break
-  [ "$(running_sims)" = "$NSIM" ] || { sim_exit_codes >&2; fail "a simulator ended before streaming"; }
-  [ "$(date +%s)" -lt "$deadline" ] || fail "only ${active:-?} of $STREAMS Step streams after 480 s"
-  sleep 1
+  [ "${active:-0}" -ge "$NSIM" ] && break
+  [ $(( n++ % 8 )) != 7 ] || [ "$(running_sims)" = "$NSIM" ] || sim_failure "a simulator ended before streaming"
+  [ "$(date +%s)" -lt "$deadline" ] || fail "only ${active:-?} of $NSIM Step streams after 240 s"
+  sleep 0.25
 done
 syn=$(metric dsas_syntheses_total)
-[ "$syn" = $EXPECTED_SYNTHESES ] || fail "dsas_syntheses_total = $syn, expected $EXPECTED_SYNTHESES"
+[ "$syn" = "$EXPECTED_SYNTHESES" ] || fail "dsas_syntheses_total = $syn, expected $EXPECTED_SYNTHESES"
 [ "$(metric dsas_synthesis_failures_total)" = 0 ] || fail "synthesis failures"
-pass "$STREAMS Step streams open; exactly $syn syntheses for $EXPECTED_SYNTHESES distinct gain sets"
+pass "$NSIM Step streams open $(( $(date +%s) - t )) s after the start; exactly $syn syntheses for $EXPECTED_SYNTHESES distinct gain sets"
 
-# --- kill the server mid-run, restart it on the same volume -------------------------------------------
-sleep 2
+# --- kill the server mid-run (in the first scenario), replace it on the same volume ---------------------
 log "docker kill the server"
 docker kill "$SERVER" >/dev/null
-sleep 3
-[ "$(running_sims)" = "$NSIM" ] || { sim_exit_codes >&2; fail "a simulator died with the server"; }
-pass "all simulators still running 3 s after the server was killed"
-log "restarting the server container (same store volume)"
-docker start "$SERVER" >/dev/null
+t_kill=$(date +%s.%N)
+# A new container, not the killed one restarted: what survives must be on the volume, not in the
+# container's own layer (as when a pod is replaced); it comes back under the same name, at a new address.
+compose up -d --no-build --no-deps --force-recreate server >/dev/null 2>&1 || fail "docker-compose up server (again)"
+OLD=$SERVER
+SERVER=$(cid server)
+[ -n "$SERVER" ] && [ "$SERVER" != "$OLD" ] || fail "no new server container"
+[ "$(running_sims)" = "$NSIM" ] || sim_failure "a simulator died with the server"
+pass "all $NSIM simulators still running $(awk -v a="$t_kill" -v b="$(date +%s.%N)" 'BEGIN{printf "%.1f", b-a}') s after the kill, on driver-only torque"
+mounts=$(docker inspect -f '{{range .Mounts}}{{.Name}}:{{.Destination}} {{end}}' "$SERVER")
+case " $mounts" in
+  *" ${PROJECT}_store:/var/lib/dsas "*) ;;
+  *) fail "the new server does not mount the project's store volume ($mounts)" ;;
+esac
+find_ports "$SERVER"
+# Every simulator reconnects (its Step stream re-opened with the gain-set id the new server resolves
+# from its store).
+deadline=$(( $(date +%s) + 60 ))
+n=0
+while :; do
+  active=$(metric dsas_active_streams)
+  [ "${active:-0}" -ge "$NSIM" ] && break
+  [ $(( n++ % 8 )) != 7 ] || [ "$(running_sims)" = "$NSIM" ] || sim_failure "a simulator ended during the outage"
+  [ "$(date +%s)" -lt "$deadline" ] || fail "only ${active:-?} of $NSIM Step streams re-opened 60 s after the restart"
+  sleep 0.25
+done
+outage=$(awk -v a="$t_kill" -v b="$(date +%s.%N)" 'BEGIN{printf "%.1f", b-a}')
+[ "$(metric dsas_syntheses_total)" = 0 ] || fail "the new server synthesised"
+pass "new server container on the same store volume; all $NSIM simulators back on it $outage s after the kill, 0 syntheses"
 wait_healthy "$SERVER" 60
-find_metrics "$SERVER"
-[ "$(metric dsas_syntheses_total)" = 0 ] || fail "the restarted server synthesised"
-pass "server restarted and healthy"
 
-# A client that asks after the restart is answered from the store.
-log "a new client asks for the default gain set"
-compose run --rm --no-deps -T sim1 synth --server http://server:50051 >"$OUT/late-synth.txt" 2>&1 \
+# A client that asks after the restart (from the host, through the published port) is answered from the
+# store, with the gain set the host computed itself.
+hits0=$(metric dsas_gain_cache_hits_total)
+"$BIN_DIR/dsas" synth --server "http://$GRPC_ADDR" $CONNECT --problem "$OUT/problem-a.json" \
+  --out "$OUT/late-a.json" >"$OUT/late-synth.txt" 2>&1 \
   || { cat "$OUT/late-synth.txt" >&2; fail "dsas synth against the restarted server"; }
 hits=$(metric dsas_gain_cache_hits_total)
-[ "${hits:-0}" -ge 1 ] || fail "no cache hit on the restarted server (dsas_gain_cache_hits_total = ${hits:-?})"
+[ "${hits:-0}" -gt "${hits0:-0}" ] || fail "no cache hit for the late client (dsas_gain_cache_hits_total ${hits0:-?} -> ${hits:-?})"
 [ "$(metric dsas_syntheses_total)" = 0 ] || fail "the restarted server synthesised for a stored gain set"
-pass "restarted server answered from its store ($hits cache hits, 0 syntheses)"
+diff=$(python3 - "$OUT/late-a.json" "$OUT/gain-set-a.json" <<'EOF'
+import json, sys
+a, b = (json.load(open(p)) for p in sys.argv[1:])
+if a["id"] != b["id"]:
+    sys.exit(f"ids differ: server {a['id']}, host {b['id']}")
+d = 0.0
+for k in ("gains", "lyapunovP"):
+    for x, y in zip(a[k]["data"], b[k]["data"], strict=True):
+        d = max(d, abs(x - y) / max(1.0, abs(y)))
+if d > 1e-9:
+    sys.exit(f"gains differ by {d:.3g} (relative)")
+print(f"{d:.1g}")
+EOF
+) || fail "the server's gain set is not the host's: $diff"
+pass "late client answered from the store (cache hits ${hits0:-0} -> $hits, 0 syntheses), the host's gain set (largest difference $diff)"
 
 # --- the end of the run -------------------------------------------------------------------------------
 log "waiting for the simulators to finish"
-deadline=$(( $(date +%s) + 480 ))
-while [ "$(running_sims)" != 0 ]; do
-  [ "$(date +%s)" -lt "$deadline" ] || { sim_exit_codes >&2; fail "simulators still running after 480 s"; }
-  sleep 2
-done
-codes=$(sim_exit_codes)
-if echo "$codes" | grep -qv ' exited 0$'; then
-  echo "$codes" >&2
-  for s in "${!CID[@]}"; do docker logs --tail 5 "${CID[$s]}" >&2 || true; done
-  fail "a simulator exited non-zero"
-fi
-pass "all simulator containers exited 0"
+# docker wait rather than polling: the simulators are CPU-bound here, every docker CLI call slows them.
+timeout 240 docker wait "${CID[@]}" >/dev/null || sim_failure "simulators still running after 240 s"
+sim_exit_codes | grep -qv ' exited 0$' && sim_failure "a simulator exited non-zero"
 [ "$(metric dsas_syntheses_total)" = 0 ] || fail "the restarted server synthesised during the run"
 [ "$(metric dsas_synthesis_failures_total)" = 0 ] || fail "synthesis failures after the restart"
-docker logs "${CID[fleet]}" >"$OUT/fleet.json" 2>"$OUT/fleet.err" || true
+pass "all simulator containers exited 0; the new server synthesised nothing"
 
 # --- the summaries ------------------------------------------------------------------------------------
 python3 - "$OUT" "${SIMS[@]}" <<'EOF' || fail "summary checks"
@@ -261,25 +368,13 @@ def load(p):
         problems.append(f"{p}: {e}")
         return None
 
-def check_run(name, runs):
-    """runs: scenario -> summary of one simulator."""
-    outage = sum(s["controller_outage_steps"] for s in runs.values())
-    reconnects = sum(s["controller_reconnects"] for s in runs.values())
-    if outage <= 0:
-        problems.append(f"{name}: no controller outage reported although the server was killed")
-    if reconnects < 1:
-        problems.append(f"{name}: no reconnection reported")
-    for scn, s in runs.items():
-        if s["controller"] != url:
-            problems.append(f"{name}/{scn}: controller {s['controller']!r}, not {url}")
-        if s["controller_outage_steps"] > 0 and not s["first_controller_outage"]:
-            problems.append(f"{name}/{scn}: outage without first_controller_outage")
-        if s["controller_outage_steps"] >= s["steps"]:
-            problems.append(f"{name}/{scn}: the controller never answered ({s['controller_outage_steps']} outage steps)")
-    return outage, reconnects
-
+# The gain-set id each simulator must have used: its design's (sim1-4: A, sim5-8: B, compose.e2e.yaml)
+# for the first two scenarios; the lane change's is the same design retargeted (another id, one per design).
+ids = {d: load(out / f"gain-set-{d}.json")["id"] for d in "ab"}
+lane_ids = {"a": set(), "b": set()}
 total_outage = 0
-for sim in sims:
+for i, sim in enumerate(sims):
+    design = "a" if i < len(sims) // 2 else "b"
     runs = {}
     for scn in scenarios:
         s = load(out / sim / scn / "summary.json")
@@ -288,36 +383,37 @@ for sim in sims:
     if len(runs) != len(scenarios):
         problems.append(f"{sim}: summaries of {sorted(runs)}, expected {scenarios}")
         continue
+    for scn in ("wind-gust", "assistance-levels"):
+        if runs[scn]["gain_set_id"] != ids[design]:
+            problems.append(f"{sim}/{scn}: gain set {runs[scn]['gain_set_id'][:16]}, not design {design}'s")
+    lane_ids[design].add(runs["lane-change"]["gain_set_id"])
     if runs["assistance-levels"]["constraints_respected"] is not True:
         problems.append(f"{sim}/assistance-levels: state constraints (24) violated")
-    o, r = check_run(sim, runs)
-    total_outage += o
-    print(f"  {sim}: outage steps {o}, reconnects {r}, first outage in "
-          + ", ".join(k for k, v in runs.items() if v["controller_outage_steps"] > 0))
-
-# The fleet: client-000 (default car) and client-001 (+100 kg), one wind gust each; its report on stdout.
-report = load(out / "fleet.json")
-if report is not None:
-    if report["distinct_gain_sets"] != 2 or report["failed_clients"] != 0:
-        problems.append(f"fleet report: {report['distinct_gain_sets']} gain sets (expected 2), "
-                        f"errors {report['errors']}")
-    masses = sorted(c["vehicle_mass_kg"] for c in report["per_client"])
-    if len(masses) != 2 or masses[0] == masses[1]:
-        problems.append(f"fleet report: vehicle masses {masses}, expected two different ones")
-fleet = sorted((out / "fleet").glob("client-*/wind-gust/summary.json"))
-if len(fleet) != 2:
-    problems.append(f"fleet: {len(fleet)} client summaries, expected 2")
-for p in fleet:
-    s = load(p)
-    if s is not None:
-        o, r = check_run(f"fleet/{p.parent.parent.name}", {"wind-gust": s})
-        total_outage += o
+    outage = sum(s["controller_outage_steps"] for s in runs.values())
+    reconnects = sum(s["controller_reconnects"] for s in runs.values())
+    if outage <= 0:
+        problems.append(f"{sim}: no controller outage reported although the server was killed")
+    if reconnects < 1:
+        problems.append(f"{sim}: no reconnection reported")
+    for scn, s in runs.items():
+        if s["controller"] != url:
+            problems.append(f"{sim}/{scn}: controller {s['controller']!r}, not {url}")
+        if s["controller_outage_steps"] > 0 and not s["first_controller_outage"]:
+            problems.append(f"{sim}/{scn}: outage without first_controller_outage")
+        if s["controller_outage_steps"] >= s["steps"]:
+            problems.append(f"{sim}/{scn}: the controller never answered ({s['controller_outage_steps']} outage steps)")
+    total_outage += outage
+    where = ", ".join(f"{k} {v['controller_outage_s']:.1f} s" for k, v in runs.items() if v["controller_outage_steps"] > 0)
+    print(f"  {sim} (design {design}): driver-only torque in {where}; {reconnects} reconnection(s)")
+for d, s in lane_ids.items():
+    if len(s) != 1 or ids[d] in s:
+        problems.append(f"design {d}: lane-change gain sets {sorted(x[:16] for x in s)}, expected one retargeted id")
 
 if problems:
     print("\n".join("  " + p for p in problems), file=sys.stderr)
     sys.exit(1)
 print(f"  every summary present; {total_outage} outage steps in all")
 EOF
-pass "every simulator: all three scenarios summarised, outage reported, reconnected, assistance-levels within (24)"
+pass "every simulator: three scenarios summarised with its design's gain set, outage reported, reconnected, assistance-levels within (24)"
 
-log "container-test: $PASSED passed, 0 failed ($(( $(date +%s) - T0 )) s)"
+log "container-test: $PASSED passed, 0 failed ($(( $(date +%s) - T0 )) s before the teardown)"
