@@ -3,6 +3,9 @@
 //!
 //! `cargo run --release -p dsas-client --example sim_timing -- [GAIN_SET.json] [N]`
 //! (without a gain set: the test fixture, the default problem's gain set).
+//!
+//! `SIM_TIMING_TRACE=FILE` also writes the trace of one run to `FILE` (17 signals: state, lane state,
+//! bearings, torques, a tyre force; `{:e}` text, one line per step), to compare two builds sample by sample.
 
 use dsas_client::scenario::{build, Options, ScenarioKind};
 use dsas_client::sim::{run, LocalController};
@@ -34,6 +37,21 @@ fn main() {
         times.push(t0.elapsed().as_secs_f64());
         assert_eq!(stats.steps, 100_000);
         check = acc;
+    }
+    if let Ok(path) = std::env::var("SIM_TIMING_TRACE") {
+        let mut ctl = LocalController::new(&g);
+        let mut out = String::new();
+        run(&scn.config, &scn.road, &mut ctl, |s| {
+            use std::fmt::Write;
+            let _ = writeln!(
+                out,
+                "{:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e}",
+                s.t, s.s, s.x, s.y, s.offset, s.v_x, s.v_y, s.r, s.psi_l, s.y_l, s.delta,
+                s.delta_dot, s.theta_near, s.theta_far, s.driver_torque, s.assist_torque,
+                s.force_front
+            );
+        });
+        std::fs::write(&path, out).expect("SIM_TIMING_TRACE");
     }
     times.sort_by(|a, b| a.total_cmp(b));
     println!(

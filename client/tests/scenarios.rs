@@ -347,20 +347,19 @@ fn cli_run_writes_trace_summary_and_plots() {
 }
 
 #[test]
-fn cli_refuses_what_is_not_there_yet() {
-    for args in [
-        &["synth", "--server", "http://127.0.0.1:1"][..],
-        &["run", "wind-gust", "--server", "http://127.0.0.1:1"][..],
-        &["fleet", "--server", "http://127.0.0.1:1"][..],
-        &["demo"][..],
-    ] {
-        let o = dsas().args(args).output().unwrap();
-        assert_eq!(o.status.code(), Some(1), "{args:?}");
-        assert!(
-            String::from_utf8_lossy(&o.stderr).contains("not yet available"),
-            "{args:?}"
-        );
-    }
+fn cli_refuses_what_it_cannot_do_with_a_clear_message() {
+    let o = dsas()
+        .args([
+            "synth",
+            "--server",
+            "http://127.0.0.1:1",
+            "--connect-timeout-ms",
+            "500",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot reach http://127.0.0.1:1"));
     let o = dsas()
         .args(["run", "lane-keeping", "--local", "--no-plots"])
         .output()

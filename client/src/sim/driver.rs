@@ -132,7 +132,10 @@ impl HumanDriver {
         self.lag = self.a_lag * self.lag + (1.0 - self.a_lag) * seen.theta_near;
         let u_vis = p.k_p * seen.theta_far + p.k_c * comp;
         let u_del = std::mem::replace(&mut self.delay[self.head], u_vis);
-        self.head = (self.head + 1) % self.delay.len();
+        self.head += 1;
+        if self.head == self.delay.len() {
+            self.head = 0;
+        }
         let target =
             engagement * (p.k_t * u_del - p.k_r * self.steering_ratio * seen.road_wheel_angle);
         let t = self.a_nm * self.torque + (1.0 - self.a_nm) * target;

@@ -15,8 +15,9 @@ use serde::Serialize;
 
 use super::controller::Controller;
 use super::driver::{HumanDriver, HumanDriverParams, Perception};
+use super::fastmath;
 use super::profile::Profile;
-use super::road::Road;
+use super::road::{Road, RoadCursor};
 use super::speed::{SpeedProfile, SpeedRegulator};
 use super::vehicle::{measure, q, LaneMeasurement, Plant, PlantExtras, PlantInput, PlantState};
 
@@ -128,7 +129,7 @@ fn bearing(road: &Road, s: f64, offset: f64, m: &LaneMeasurement, hint: &mut usi
     let p = road.point(s, hint);
     let (qx, qy) = (p.x - offset * p.ty, p.y + offset * p.tx);
     let (dx, dy) = (qx - m.px, qy - m.py);
-    (m.hx * dy - m.hy * dx).atan2(m.hx * dx + m.hy * dy)
+    fastmath::atan2(m.hx * dy - m.hy * dx, m.hx * dx + m.hy * dy)
 }
 
 enum Driver {
@@ -167,8 +168,9 @@ pub fn run(
         0.0,
         0.0,
     ];
-    let (mut hint, mut la_hint, mut k_hint, mut near_hint, mut far_hint, mut int_hint) =
-        (0usize, 0usize, 0usize, 0usize, 0usize, 0usize);
+    let (mut hint, mut la_hint, mut k_hint, mut near_hint, mut far_hint) =
+        (0usize, 0usize, 0usize, 0usize, 0usize);
+    let mut int_cursor = RoadCursor::default();
     let mut stats = RunStats {
         controller: controller.describe(),
         ..Default::default()
@@ -225,7 +227,7 @@ pub fn run(
             wind_force: wind,
             drive_force: drive,
         };
-        let (next, f) = plant.rk4_step(&x, &u, road, &mut int_hint, dt);
+        let (next, f) = plant.rk4_step(&x, &u, road, &mut int_cursor, dt);
         observe(&Sample {
             t,
             s,

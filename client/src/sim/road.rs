@@ -81,20 +81,64 @@ fn err(msg: impl Into<String>) -> RoadError {
     RoadError(msg.into())
 }
 
+/// One sample of the reference line and the interval `[s, s_next)` that starts at it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Node {
+    s: f64,
+    x: f64,
+    y: f64,
+    h: f64,
+    tx: f64,
+    ty: f64,
+    /// Curvature as given (file) or exact (built-in, OpenDRIVE); for reports and speed profiles.
+    k: f64,
+    /// `(h_{i+1} - h_i) / (s_{i+1} - s_i)`, the curvature of the interpolated heading on `[s_i, s_{i+1})`
+    /// (0 at the last sample).
+    k_geo: f64,
+    /// End of the run of intervals from this one on with the same `k_geo` (at most the last station): the
+    /// kinematic curvature is `k_geo` on all of `[s, k_geo_until)`.
+    k_geo_until: f64,
+}
+
+/// A station interval `[lo, hi)` on which the kinematic curvature is `k`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct CurvatureCell {
+    lo: f64,
+    hi: f64,
+    k: f64,
+}
+
+/// Where on the road the last kinematic-curvature lookup was: the search hint and the interval of constant
+/// curvature found. The integrator's stages and consecutive steps stay within centimetres of each other,
+/// so most lookups are two comparisons ([`Road::kinematic_curvature_at`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadCursor {
+    hint: usize,
+    cell: CurvatureCell,
+}
+
+impl Default for RoadCursor {
+    fn default() -> Self {
+        Self {
+            hint: 0,
+            // Empty: the first lookup searches.
+            cell: CurvatureCell {
+                lo: f64::INFINITY,
+                hi: f64::NEG_INFINITY,
+                k: 0.0,
+            },
+        }
+    }
+}
+
 /// A sampled reference line.
+///
+/// The samples are one array of [`Node`]s (not one array per column): a lookup in the hot loop touches one
+/// or two cache lines and one bounds check.
 #[derive(Debug, Clone)]
 pub struct Road {
     name: String,
-    s: Vec<f64>,
-    x: Vec<f64>,
-    y: Vec<f64>,
-    h: Vec<f64>,
-    tx: Vec<f64>,
-    ty: Vec<f64>,
-    /// Curvature as given (file) or exact (built-in, OpenDRIVE); for reports and speed profiles.
-    k: Vec<f64>,
-    /// `(h_{i+1} - h_i) / (s_{i+1} - s_i)`, the curvature of the interpolated heading on `[s_i, s_{i+1})`.
-    k_geo: Vec<f64>,
+    nodes: Vec<Node>,
 }
 
 /// Default sample spacing of built-in and OpenDRIVE roads, m.
@@ -135,25 +179,35 @@ impl Road {
             let d = h[i] - h[i - 1];
             h[i] -= tau * (d / tau).round();
         }
-        let k_geo = (0..n)
-            .map(|i| {
-                if i + 1 < n {
+        let nodes = (0..n)
+            .map(|i| Node {
+                s: s[i],
+                x: x[i],
+                y: y[i],
+                h: h[i],
+                tx: h[i].cos(),
+                ty: h[i].sin(),
+                k: curvature[i],
+                k_geo: if i + 1 < n {
                     (h[i + 1] - h[i]) / (s[i + 1] - s[i])
                 } else {
                     0.0
-                }
+                },
+                k_geo_until: 0.0,
             })
-            .collect();
+            .collect::<Vec<Node>>();
+        let mut nodes = nodes;
+        let mut until = s[n - 1];
+        for i in (0..n - 1).rev() {
+            if i + 1 < n - 1 && nodes[i + 1].k_geo.to_bits() != nodes[i].k_geo.to_bits() {
+                until = nodes[i + 1].s;
+            }
+            nodes[i].k_geo_until = until;
+        }
+        nodes[n - 1].k_geo_until = s[n - 1];
         Ok(Self {
             name: name.into(),
-            tx: h.iter().map(|a| a.cos()).collect(),
-            ty: h.iter().map(|a| a.sin()).collect(),
-            s,
-            x,
-            y,
-            h,
-            k: curvature,
-            k_geo,
+            nodes,
         })
     }
 
@@ -407,45 +461,61 @@ impl Road {
         &self.name
     }
 
+    #[inline]
     pub fn length(&self) -> f64 {
-        *self.s.last().unwrap() - self.s[0]
+        self.end_s() - self.start_s()
     }
 
+    #[inline]
     pub fn start_s(&self) -> f64 {
-        self.s[0]
+        self.nodes[0].s
     }
 
+    #[inline]
     pub fn end_s(&self) -> f64 {
-        *self.s.last().unwrap()
+        self.nodes[self.nodes.len() - 1].s
     }
 
     /// Index `i` with `s_i <= s < s_{i+1}` (clamped to the table), searched from `hint` and stored back.
-    #[inline]
+    #[inline(always)]
     fn index(&self, s: f64, hint: &mut usize) -> usize {
-        let n = self.s.len();
+        let nd = &self.nodes;
+        let n = nd.len();
+        let i = (*hint).min(n - 2);
+        // The common cases: the same interval as last time, or the next one.
+        if s >= nd[i].s {
+            if s < nd[i + 1].s {
+                return i;
+            }
+            if i + 2 < n && s < nd[i + 2].s {
+                *hint = i + 1;
+                return i + 1;
+            }
+        }
+        self.index_walk(s, hint)
+    }
+
+    /// [`Road::index`] beyond the next interval: walk from the hint, or bisect if far.
+    #[cold]
+    #[inline(never)]
+    fn index_walk(&self, s: f64, hint: &mut usize) -> usize {
+        let nd = &self.nodes;
+        let n = nd.len();
         let mut i = (*hint).min(n - 2);
-        if s >= self.s[i] {
-            if i + 2 < n && s >= self.s[i + 1] {
-                if s - self.s[i + 1] > 64.0 * (self.s[i + 1] - self.s[i]) {
-                    i = self
-                        .s
-                        .partition_point(|&v| v <= s)
-                        .saturating_sub(1)
-                        .min(n - 2);
+        if s >= nd[i].s {
+            if i + 2 < n && s >= nd[i + 1].s {
+                if s - nd[i + 1].s > 64.0 * (nd[i + 1].s - nd[i].s) {
+                    i = self.search(s);
                 } else {
-                    while i + 2 < n && s >= self.s[i + 1] {
+                    while i + 2 < n && s >= nd[i + 1].s {
                         i += 1;
                     }
                 }
             }
-        } else if self.s[i] - s > 64.0 * (self.s[i + 1] - self.s[i]) {
-            i = self
-                .s
-                .partition_point(|&v| v <= s)
-                .saturating_sub(1)
-                .min(n - 2);
+        } else if nd[i].s - s > 64.0 * (nd[i + 1].s - nd[i].s) {
+            i = self.search(s);
         } else {
-            while i > 0 && s < self.s[i] {
+            while i > 0 && s < nd[i].s {
                 i -= 1;
             }
         }
@@ -453,67 +523,130 @@ impl Road {
         i
     }
 
+    /// Index `i` with `s_i <= s < s_{i+1}` (clamped), by bisection.
+    #[cold]
+    fn search(&self, s: f64) -> usize {
+        self.nodes
+            .partition_point(|v| v.s <= s)
+            .saturating_sub(1)
+            .min(self.nodes.len() - 2)
+    }
+
     /// Curvature of the interpolated heading at `s` (0 beyond the ends): the one the kinematics use.
-    #[inline]
+    #[inline(always)]
     pub fn kinematic_curvature(&self, s: f64, hint: &mut usize) -> f64 {
-        if s < self.s[0] || s >= self.end_s() {
+        if s < self.start_s() || s >= self.end_s() {
             return 0.0;
         }
-        self.k_geo[self.index(s, hint)]
+        self.nodes[self.index(s, hint)].k_geo
+    }
+
+    /// [`Road::kinematic_curvature`] through a cursor: the same value, searched only when `s` leaves the
+    /// cursor's interval of constant curvature.
+    #[inline(always)]
+    pub fn kinematic_curvature_at(&self, s: f64, cursor: &mut RoadCursor) -> f64 {
+        let c = &cursor.cell;
+        if s >= c.lo && s < c.hi {
+            return c.k;
+        }
+        self.curvature_cell(s, cursor)
+    }
+
+    /// Find the interval of constant kinematic curvature around `s`, store it in the cursor, return `k`.
+    /// Cold: the integrator's fast path then keeps its registers across the rare call.
+    #[cold]
+    #[inline(never)]
+    fn curvature_cell(&self, s: f64, cursor: &mut RoadCursor) -> f64 {
+        let (start, end) = (self.start_s(), self.end_s());
+        let cell = if s < start {
+            CurvatureCell {
+                lo: f64::NEG_INFINITY,
+                hi: start,
+                k: 0.0,
+            }
+        } else if s >= end {
+            CurvatureCell {
+                lo: end,
+                hi: f64::INFINITY,
+                k: 0.0,
+            }
+        } else if s.is_nan() {
+            // No interval contains NaN: answer as `kinematic_curvature` does, keep the cursor.
+            return self.kinematic_curvature(s, &mut cursor.hint);
+        } else {
+            let a = &self.nodes[self.index(s, &mut cursor.hint)];
+            CurvatureCell {
+                lo: a.s,
+                hi: a.k_geo_until,
+                k: a.k_geo,
+            }
+        };
+        cursor.cell = cell;
+        cell.k
     }
 
     /// Curvature as given by the source, linear between samples (0 beyond the ends).
     #[inline]
     pub fn curvature(&self, s: f64, hint: &mut usize) -> f64 {
-        if s < self.s[0] || s > self.end_s() {
+        if s < self.start_s() || s > self.end_s() {
             return 0.0;
         }
         let i = self.index(s, hint);
-        let a = (s - self.s[i]) / (self.s[i + 1] - self.s[i]);
-        self.k[i] + a * (self.k[i + 1] - self.k[i])
+        let (a, b) = (&self.nodes[i], &self.nodes[i + 1]);
+        let u = (s - a.s) / (b.s - a.s);
+        a.k + u * (b.k - a.k)
     }
 
     /// Position, tangent and heading at station `s`.
     #[inline]
     pub fn point(&self, s: f64, hint: &mut usize) -> RoadPoint {
-        let n = self.s.len();
-        let end = |j: usize, d: f64| RoadPoint {
-            x: self.x[j] + d * self.tx[j],
-            y: self.y[j] + d * self.ty[j],
-            tx: self.tx[j],
-            ty: self.ty[j],
-            heading: self.h[j],
+        self.point_and_curvature(s, hint).0
+    }
+
+    /// [`Road::point`] and [`Road::kinematic_curvature`] at `s`, with one lookup. Always inlined: each caller
+    /// uses a part of it (the bearings neither the heading nor the curvature), the rest is then not computed.
+    #[inline(always)]
+    fn point_and_curvature(&self, s: f64, hint: &mut usize) -> (RoadPoint, f64) {
+        let end = |a: &Node, d: f64| RoadPoint {
+            x: a.x + d * a.tx,
+            y: a.y + d * a.ty,
+            tx: a.tx,
+            ty: a.ty,
+            heading: a.h,
         };
-        if s < self.s[0] {
-            return end(0, s - self.s[0]);
+        let first = &self.nodes[0];
+        if s < first.s {
+            return (end(first, s - first.s), 0.0);
         }
-        if s >= self.s[n - 1] {
-            return end(n - 1, s - self.s[n - 1]);
+        let last = &self.nodes[self.nodes.len() - 1];
+        if s >= last.s {
+            return (end(last, s - last.s), 0.0);
         }
         let i = self.index(s, hint);
-        let dl = self.s[i + 1] - self.s[i];
-        let u = (s - self.s[i]) / dl;
+        let (a, b) = (&self.nodes[i], &self.nodes[i + 1]);
+        let dl = b.s - a.s;
+        let u = (s - a.s) / dl;
         let (u2, u3) = (u * u, u * u * u);
         let h00 = 2.0 * u3 - 3.0 * u2 + 1.0;
         let h10 = (u3 - 2.0 * u2 + u) * dl;
         let h01 = -2.0 * u3 + 3.0 * u2;
         let h11 = (u3 - u2) * dl;
-        let x = h00 * self.x[i] + h10 * self.tx[i] + h01 * self.x[i + 1] + h11 * self.tx[i + 1];
-        let y = h00 * self.y[i] + h10 * self.ty[i] + h01 * self.y[i + 1] + h11 * self.ty[i + 1];
-        let heading = self.h[i] + u * (self.h[i + 1] - self.h[i]);
+        let x = h00 * a.x + h10 * a.tx + h01 * b.x + h11 * b.tx;
+        let y = h00 * a.y + h10 * a.ty + h01 * b.y + h11 * b.ty;
+        let heading = a.h + u * (b.h - a.h);
         // Tangent: normalised chord of the two sample tangents (cheaper than sin/cos, same to O(ds^2 k^2)).
-        let (ax, ay) = (
-            self.tx[i] + u * (self.tx[i + 1] - self.tx[i]),
-            self.ty[i] + u * (self.ty[i + 1] - self.ty[i]),
-        );
+        let (ax, ay) = (a.tx + u * (b.tx - a.tx), a.ty + u * (b.ty - a.ty));
         let inv = 1.0 / (ax * ax + ay * ay).sqrt();
-        RoadPoint {
-            x,
-            y,
-            tx: ax * inv,
-            ty: ay * inv,
-            heading,
-        }
+        (
+            RoadPoint {
+                x,
+                y,
+                tx: ax * inv,
+                ty: ay * inv,
+                heading,
+            },
+            a.k_geo,
+        )
     }
 
     /// The station and signed lateral offset (> 0 left of the line) of point `(px, py)`, by Newton's method
@@ -523,11 +656,10 @@ impl Road {
         let mut s = s_guess;
         let mut lat = 0.0;
         for _ in 0..12 {
-            let p = self.point(s, hint);
+            let (p, k) = self.point_and_curvature(s, hint);
             let (dx, dy) = (px - p.x, py - p.y);
             let along = dx * p.tx + dy * p.ty;
             lat = p.tx * dy - p.ty * dx;
-            let k = self.kinematic_curvature(s, hint);
             let denom = (1.0 - k * lat).max(0.1);
             let step = along / denom;
             s += step;
@@ -616,6 +748,50 @@ mod tests {
         let (dx, dy) = (a.x - 1.0, a.y - 2.0);
         let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
         assert!((lx - b.x).abs() < 1e-3 && (ly - b.y).abs() < 1e-3);
+    }
+
+    #[test]
+    fn cursor_gives_the_kinematic_curvature() {
+        let segs = [
+            Segment::Straight { length: 20.0 },
+            Segment::Clothoid {
+                length: 50.0,
+                curvature_start: 0.0,
+                curvature_end: 0.01,
+            },
+            Segment::Arc {
+                length: 30.0,
+                curvature: 0.01,
+            },
+            Segment::Straight { length: 10.0 },
+        ];
+        let road = Road::from_segments("c", (1.0, 2.0, 0.3), &segs, 0.5).unwrap();
+        let mut cursor = RoadCursor::default();
+        let mut hint = 0;
+        // Forwards in small steps, backwards, jumps, beyond both ends, and the sample stations themselves.
+        let mut stations: Vec<f64> = (-100..=1200).map(|i| i as f64 * 0.1013).collect();
+        stations.extend((0..=1200).rev().map(|i| i as f64 * 0.0977));
+        stations.extend([
+            55.0,
+            3.0,
+            99.9,
+            110.0,
+            110.0 - 1e-12,
+            0.0,
+            -1.0,
+            500.0,
+            20.0,
+            70.0,
+        ]);
+        stations.extend((0..=220).map(|i| i as f64 * 0.5));
+        for s in stations {
+            let want = road.kinematic_curvature(s, &mut hint);
+            let got = road.kinematic_curvature_at(s, &mut cursor);
+            assert_eq!(got.to_bits(), want.to_bits(), "s = {s}");
+        }
+        assert!(road
+            .kinematic_curvature_at(f64::NAN, &mut cursor)
+            .is_finite());
     }
 
     #[test]

@@ -31,8 +31,9 @@ impl Default for TyreShape {
 ///
 /// Evaluated by cubic Hermite interpolation on a table of the exact formula and its exact slope (2048
 /// nodes over `|alpha| <= 0.5` rad; odd symmetry; exact evaluation beyond): the interpolation error is below
-/// 1e-10 of the peak force, the slope at zero is exactly `B C D`, and the hot loop avoids three transcendental calls per
-/// tyre and stage.
+/// 1e-10 of the peak force, the slope at zero is exactly `B C D`, and the hot loop avoids three
+/// transcendental calls per tyre and stage. Each interval stores the Hermite cubic in power form
+/// `c0 + t (c1 + t (c2 + t c3))`, so an evaluation is three multiply-adds after the lookup.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MagicFormula {
     pub b: f64,
@@ -41,11 +42,16 @@ pub struct MagicFormula {
     pub e: f64,
     inv_h: f64,
     h: f64,
-    /// `(F(alpha_i), h F'(alpha_i))` at `alpha_i = i h`.
-    table: Vec<(f64, f64)>,
+    /// `(TABLE_NODES - 1) as f64`: `alpha / h` below this is inside the table.
+    last: f64,
+    /// Interval `i` (`alpha` in `[i h, (i + 1) h]`, `t = alpha / h - i`): the Hermite cubic through
+    /// `F(alpha_i)`, `F(alpha_{i+1})` with the slopes `F'(alpha_i)`, `F'(alpha_{i+1})`, as
+    /// `[c0, c1, c2, c3]` of `c0 + c1 t + c2 t^2 + c3 t^3`. `TABLE_NODES - 1` intervals and one unused
+    /// entry: a power-of-two array, indexed by a masked index without a bounds check.
+    table: Box<[[f64; 4]; TABLE_NODES]>,
 }
 
-const TABLE_NODES: usize = 2048;
+const TABLE_NODES: usize = 2048; // a power of two (see `table`)
 const TABLE_RANGE_RAD: f64 = 0.5;
 
 impl MagicFormula {
@@ -59,17 +65,32 @@ impl MagicFormula {
             e: shape.e,
             inv_h: 0.0,
             h: 0.0,
-            table: Vec::new(),
+            last: (TABLE_NODES - 1) as f64,
+            table: vec![[0.0; 4]; TABLE_NODES]
+                .into_boxed_slice()
+                .try_into()
+                .expect("TABLE_NODES entries"),
         };
         let h = TABLE_RANGE_RAD / (TABLE_NODES - 1) as f64;
         m.h = h;
         m.inv_h = 1.0 / h;
-        m.table = (0..TABLE_NODES)
+        // `(F(alpha_i), h F'(alpha_i))` at the nodes `alpha_i = i h`.
+        let nodes: Vec<(f64, f64)> = (0..TABLE_NODES)
             .map(|i| {
                 let (f, df) = m.exact(i as f64 * h);
                 (f, h * df)
             })
             .collect();
+        for (c, w) in m.table.iter_mut().zip(nodes.windows(2)) {
+            let ((f0, m0), (f1, m1)) = (w[0], w[1]);
+            *c = [
+                f0,
+                m0,
+                3.0 * (f1 - f0) - 2.0 * m0 - m1,
+                2.0 * (f0 - f1) + m0 + m1,
+            ];
+        }
+        m.table[TABLE_NODES - 1] = m.table[TABLE_NODES - 2];
         m
     }
 
@@ -89,20 +110,26 @@ impl MagicFormula {
     #[inline]
     pub fn force(&self, alpha: f64) -> f64 {
         let x = alpha.abs() * self.inv_h;
-        let i = x as usize;
-        if i + 1 >= self.table.len() {
-            return self.exact(alpha).0;
+        // Compare as a float first (NaN, too, goes to the exact branch, with the same one comparison): the
+        // index then fits in an `i32`, whose conversion is one instruction and a clamp, where a `usize` one
+        // is a dozen.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        if !(x < self.last) {
+            return self.beyond_table(alpha);
         }
-        let t = x - i as f64;
-        let (f0, m0) = self.table[i];
-        let (f1, m1) = self.table[i + 1];
-        let t2 = t * t;
-        let t3 = t2 * t;
-        let v = (2.0 * t3 - 3.0 * t2 + 1.0) * f0
-            + (t3 - 2.0 * t2 + t) * m0
-            + (3.0 * t2 - 2.0 * t3) * f1
-            + (t3 - t2) * m1;
+        let i = x as i32;
+        let t = x - f64::from(i);
+        // 0 <= i < TABLE_NODES - 1: the mask changes nothing, it only proves the index in bounds.
+        let [c0, c1, c2, c3] = self.table[i as usize & (TABLE_NODES - 1)];
+        let v = c0 + t * (c1 + t * (c2 + t * c3));
         v.copysign(alpha)
+    }
+
+    /// The force beyond the table (large slip), out of the hot path.
+    #[cold]
+    #[inline(never)]
+    fn beyond_table(&self, alpha: f64) -> f64 {
+        self.exact(alpha).0
     }
 
     /// Slip angle of the force peak (rad), `tan(pi / (2C)) / B` for `E = 0`.

@@ -24,7 +24,7 @@ use dsas_control::params::VehicleParams;
 use serde::{Deserialize, Serialize};
 
 use super::fastmath;
-use super::road::Road;
+use super::road::{Road, RoadCursor};
 use super::tyre::{MagicFormula, TyreShape};
 
 /// Indices into the plant state.
@@ -165,12 +165,14 @@ impl Plant {
     }
 
     /// `dq/dt` with the road curvature `kappa` at the current station.
-    #[inline]
+    #[inline(always)]
     pub fn derivative(&self, x: &PlantState, u: &PlantInput, kappa: f64) -> PlantState {
         self.derivative_and_forces(x, u, kappa).0
     }
 
-    #[inline]
+    // Always inlined: `rk4_step` then evaluates its four stages without calls, keeping the state in
+    // registers, and drops the forces of stages 2-4.
+    #[inline(always)]
     fn derivative_and_forces(
         &self,
         x: &PlantState,
@@ -192,7 +194,14 @@ impl Plant {
         let dr = (lf * ffy - lr * fr + p.wind_arm_m * u.wind_force) * self.inv_iz;
         let ddd =
             u.column_torque * self.col_in - self.col_damp * x[q::DDELTA] - self.col_align * ff;
-        let ds = (vx * cp - vy * sp) / (1.0 - kappa * x[q::E]);
+        // Station rate; on a straight (kappa = 0) the divisor is exactly 1: skip the division, which is on
+        // the critical path of every stage (the result is the same to the bit).
+        let ds_num = vx * cp - vy * sp;
+        let ds = if kappa == 0.0 {
+            ds_num
+        } else {
+            ds_num / (1.0 - kappa * x[q::E])
+        };
         (
             [
                 ds,
@@ -216,28 +225,39 @@ impl Plant {
     }
 
     /// One classical Runge-Kutta step of length `dt` with the inputs held (zero-order hold); the road
-    /// curvature is looked up at each stage's station. Also returns the forces at the start of the step.
+    /// curvature is looked up at each stage's station (through `cursor`, which remembers the interval of
+    /// constant curvature it was in). Also returns the forces at the start of the step.
     #[inline]
     pub fn rk4_step(
         &self,
         x: &PlantState,
         u: &PlantInput,
         road: &Road,
-        hint: &mut usize,
+        cursor: &mut RoadCursor,
         dt: f64,
     ) -> (PlantState, PlantForces) {
-        let f = |y: &PlantState, hint: &mut usize| {
-            let k = road.kinematic_curvature(y[q::S], hint);
-            self.derivative(y, u, k)
-        };
-        let add = |a: &PlantState, b: &PlantState, h: f64| -> PlantState {
+        #[inline(always)]
+        fn add(a: &PlantState, b: &PlantState, h: f64) -> PlantState {
             std::array::from_fn(|i| a[i] + h * b[i])
-        };
+        }
+        // A function, not a closure: closures are not always inlined, and a call between the stages would
+        // spill the whole state.
+        #[inline(always)]
+        fn f(
+            plant: &Plant,
+            y: &PlantState,
+            u: &PlantInput,
+            road: &Road,
+            cursor: &mut RoadCursor,
+        ) -> PlantState {
+            let k = road.kinematic_curvature_at(y[q::S], cursor);
+            plant.derivative(y, u, k)
+        }
         let (k1, forces) =
-            self.derivative_and_forces(x, u, road.kinematic_curvature(x[q::S], hint));
-        let k2 = f(&add(x, &k1, 0.5 * dt), hint);
-        let k3 = f(&add(x, &k2, 0.5 * dt), hint);
-        let k4 = f(&add(x, &k3, dt), hint);
+            self.derivative_and_forces(x, u, road.kinematic_curvature_at(x[q::S], cursor));
+        let k2 = f(self, &add(x, &k1, 0.5 * dt), u, road, cursor);
+        let k3 = f(self, &add(x, &k2, 0.5 * dt), u, road, cursor);
+        let k4 = f(self, &add(x, &k3, dt), u, road, cursor);
         let mut out: PlantState =
             std::array::from_fn(|i| x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
         // Rack end stop: clamp the angle and kill the rate pushing into the stop.
@@ -419,7 +439,7 @@ mod tests {
         let vx = 15.0;
         let delta = 0.01;
         let mut x: PlantState = [0.0, 0.0, 0.0, vx, 0.0, 0.0, delta, 0.0];
-        let mut hint = 0;
+        let mut cursor = RoadCursor::default();
         for _ in 0..20000 {
             // Steering locked: integrate without the column.
             x[q::DELTA] = delta;
@@ -428,7 +448,7 @@ mod tests {
                 drive_force: plant.drag_x * vx * vx,
                 ..Default::default()
             };
-            x = plant.rk4_step(&x, &u, &road, &mut hint, 1e-3).0;
+            x = plant.rk4_step(&x, &u, &road, &mut cursor, 1e-3).0;
             x[q::VX] = vx;
         }
         let wheelbase = p.front_axle_distance_m + p.rear_axle_distance_m;
