@@ -58,24 +58,17 @@ pub struct Latency {
 }
 
 impl Latency {
-    /// Percentiles of round-trip times in ns (nearest rank).
-    pub fn of(mut ns: Vec<u32>) -> Self {
-        if ns.is_empty() {
-            return Self::default();
-        }
-        ns.sort_unstable();
-        let q = |p: f64| {
-            let i = ((p * ns.len() as f64).ceil() as usize).clamp(1, ns.len()) - 1;
-            ns[i] as f64 / 1e3
-        };
-        Self {
-            samples: ns.len() as u64,
-            p50_us: q(0.50),
-            p90_us: q(0.90),
-            p99_us: q(0.99),
-            max_us: *ns.last().expect("non-empty") as f64 / 1e3,
-            mean_us: ns.iter().map(|&v| v as f64).sum::<f64>() / ns.len() as f64 / 1e3,
-        }
+    /// Percentiles of round-trip times in ns (nearest rank, [`crate::stats::percentiles`]).
+    pub fn of(ns: Vec<u32>) -> Self {
+        let mut ns: Vec<u64> = ns.into_iter().map(u64::from).collect();
+        crate::stats::percentiles(&mut ns).map_or_else(Self::default, |p| Self {
+            samples: p.count,
+            p50_us: p.p50_us,
+            p90_us: p.p90_us,
+            p99_us: p.p99_us,
+            max_us: p.max_us,
+            mean_us: p.mean_us,
+        })
     }
 }
 

@@ -7,7 +7,6 @@
 
 pub mod echo;
 pub mod procs;
-pub mod stats;
 pub mod step;
 
 pub use echo::EchoServerArgs;

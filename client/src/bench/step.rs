@@ -20,7 +20,7 @@ use tonic::transport::{Channel, Endpoint};
 use tonic::{Request, Status, Streaming};
 
 use super::procs::{self, Spawned};
-use super::stats::{load_average, percentiles, Percentiles};
+use crate::stats::{load_average, percentiles, Percentiles};
 
 /// The targets.
 pub const P50_RATIO_MAX: f64 = 1.2;
