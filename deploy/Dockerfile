@@ -2,6 +2,7 @@
 #
 #   docker build -f deploy/Dockerfile --target server -t dsas-server .    # the gain service (default target)
 #   docker build -f deploy/Dockerfile --target client -t dsas-client .    # the `dsas` simulator
+#   docker build -f deploy/Dockerfile --target proxy -t dsas-proxy .      # HAProxy in front of replicas
 #
 # With a registry, the builder stage compiles with rust:bookworm. Without one (deploy/make-base.sh makes
 # the local base), it takes binaries built on the host instead:
@@ -15,7 +16,9 @@
 # plus a root filesystem that deploy/rootfs.sh assembles: the binary, the shared libraries ldd resolves
 # (glibc, Debian's OpenBLAS, libgfortran), passwd/group with the user dsas (10001). No shell, no package
 # manager; the health check is the server binary's own `healthcheck` subcommand. Each binary is run once
-# chrooted into its root filesystem, so an image whose libraries are incomplete fails to build.
+# chrooted into its root filesystem, so an image whose libraries are incomplete fails to build. The proxy
+# image is Debian's HAProxy (from the base image, not built here) assembled the same way, with
+# deploy/haproxy/haproxy.cfg.
 
 ARG BASE_IMAGE=docker.io/library/rust:1.95-bookworm
 # The legacy builder keeps every stage's steps as (untagged) cache images; a script that builds throwaway
@@ -39,15 +42,17 @@ RUN set -eu; cd /src; \
       done; \
     else \
       apt-get update; \
-      DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libopenblas-dev fonts-dejavu-core; \
+      DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends libopenblas-dev fonts-dejavu-core haproxy; \
       rm -rf /var/lib/apt/lists/*; \
       CARGO_PROFILE_RELEASE_DEBUG=0 cargo build --release --locked -p dsas-server -p dsas-client; \
       bin=/src/target/release; \
     fi; \
     sh deploy/rootfs.sh /rootfs/server "$bin/dsas-server"; \
     sh deploy/rootfs.sh /rootfs/client "$bin/dsas" /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf; \
+    sh deploy/rootfs.sh /rootfs/proxy /usr/sbin/haproxy; \
     chroot /rootfs/server /usr/local/bin/dsas-server --version; \
-    chroot /rootfs/client /usr/local/bin/dsas --version
+    chroot /rootfs/client /usr/local/bin/dsas --version; \
+    chroot /rootfs/proxy /usr/local/bin/haproxy -v
 
 # The simulator: `docker run --rm dsas-client run paper --server http://HOST:50051 --out /out`.
 FROM scratch AS client
@@ -60,6 +65,21 @@ WORKDIR /out
 ENV NO_COLOR=1
 ENTRYPOINT ["/usr/local/bin/dsas"]
 CMD ["--help"]
+
+# The proxy in front of server replicas (deploy/README.md, "Replicas behind a proxy"): gRPC on 50051,
+# stats, Prometheus metrics and /healthz on 8404. Its configuration is read at start; mount another over
+# /etc/haproxy/haproxy.cfg (the Kubernetes ConfigMap does) or set its environment knobs.
+FROM scratch AS proxy
+ARG BUILD_LABEL
+LABEL org.dsas.build=${BUILD_LABEL}
+COPY --from=builder /rootfs/proxy /
+COPY deploy/haproxy/haproxy.cfg /etc/haproxy/haproxy.cfg
+USER 10001:10001
+EXPOSE 50051 8404
+# SIGUSR1 is HAProxy's soft stop: stop listening, GOAWAY to clients, let open calls finish (at most
+# hard-stop-after, 10 s). SIGTERM would cut every Step stream at once.
+STOPSIGNAL SIGUSR1
+ENTRYPOINT ["/usr/local/bin/haproxy", "-db", "-f", "/etc/haproxy/haproxy.cfg"]
 
 # The gain service (last, so that it is the default target). The store lives on the volume; the gRPC and
 # metrics listeners bind all interfaces of the container.

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Make the builder base image that deploy/Dockerfile uses where no registry can be reached: a minimal
 # Debian bookworm (its Essential set: sh, coreutils, ldd) with the shared libraries the dsas binaries link
-# (Debian's OpenBLAS, libgfortran5) and the plot font, made with mmdebstrap and loaded with `docker import`.
+# (Debian's OpenBLAS, libgfortran5), the plot font and HAProxy, made with mmdebstrap and loaded with
+# `docker import`.
 #
 #   deploy/make-base.sh [IMAGE]      # default dsas-base:bookworm; FORCE=1 remakes an existing image
 #
@@ -14,10 +15,14 @@ set -euo pipefail
 IMAGE=${1:-dsas-base:bookworm}
 SUITE=bookworm
 MIRROR=${DSAS_DEBIAN_MIRROR:-http://deb.debian.org/debian}
+# Security updates too: the proxy image faces every client, and the host's own packages (whose glibc the
+# host-built binaries link) come from there as well.
+SECURITY_MIRROR=${DSAS_DEBIAN_SECURITY_MIRROR:-http://deb.debian.org/debian-security}
 # What the builder stage of deploy/Dockerfile needs beyond the Essential set: the runtime libraries of
 # the binaries (ldd finds them there and deploy/rootfs.sh copies them), the client's plot font, and
-# binutils: rootfs.sh strips the debug info of host-built binaries (dsas-server: 80 MB -> 16 MB in dev).
-PACKAGES=libopenblas0-pthread,fonts-dejavu-core,binutils
+# binutils: rootfs.sh strips the debug info of host-built binaries (dsas-server: 80 MB -> 16 MB in dev);
+# haproxy: the proxy image's binary and libraries (Debian's build, not compiled here).
+PACKAGES=libopenblas0-pthread,fonts-dejavu-core,binutils,haproxy
 RECIPE=$(sha256sum "$0" | cut -c1-16)
 
 old=$(docker image inspect -f '{{.Id}} {{with .Config.Labels}}{{index . "org.dsas.base.recipe"}}{{end}}' "$IMAGE" \
@@ -58,7 +63,8 @@ start=$(date +%s)
 TMPDIR=$work mmdebstrap --quiet --variant=essential --include="$PACKAGES" "${hooks[@]}" \
   --dpkgopt=force-unsafe-io \
   --customize-hook='rm -rf "$1"/usr/share/doc "$1"/usr/share/man "$1"/usr/share/info "$1"/usr/share/locale' \
-  "$SUITE" "$work/rootfs.tar" "$MIRROR" >"$work/mmdebstrap.log" 2>&1 \
+  "$SUITE" "$work/rootfs.tar" "deb $MIRROR $SUITE main" "deb $SECURITY_MIRROR $SUITE-security main" \
+  >"$work/mmdebstrap.log" 2>&1 \
   || { cat "$work/mmdebstrap.log" >&2; echo "make-base: mmdebstrap failed" >&2; exit 1; }
 # The tarball is complete before anything is imported: a failed bootstrap never leaves an image behind.
 docker import --change 'CMD ["/bin/sh"]' --change "LABEL org.dsas.base.recipe=$RECIPE" \

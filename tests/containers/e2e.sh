@@ -176,11 +176,13 @@ done
 timeout 300 "$ROOT/deploy/make-base.sh" "$BASE_IMAGE" || fail "deploy/make-base.sh $BASE_IMAGE"
 log "base image $BASE_IMAGE ready"
 # The build context: what the builder stage's prebuilt branch reads (deploy/rootfs.sh and the two
-# binaries, in bin/), the binaries already stripped of debug info as rootfs.sh would strip them. The
+# binaries, in bin/; the proxy stage's configuration, which the legacy builder builds on the way to the
+# server target), the binaries already stripped of debug info as rootfs.sh would strip them. The
 # repository root as context (deploy/README.md) would send the unstripped binaries, and those of
 # target/release too when they exist (170 to 340 MB): 6 to 10 s more on this machine's fuse-overlayfs.
-mkdir -p "$CTX/deploy" "$CTX/bin"
+mkdir -p "$CTX/deploy/haproxy" "$CTX/bin"
 cp deploy/rootfs.sh "$CTX/deploy/"
+cp deploy/haproxy/haproxy.cfg "$CTX/deploy/haproxy/"
 for b in dsas-server dsas; do
   strip --strip-debug -o "$CTX/bin/$b" "$BIN_DIR/$b" 2>/dev/null || cp "$BIN_DIR/$b" "$CTX/bin/$b"
 done
