@@ -31,6 +31,7 @@ test: deps
 	cargo build --workspace --all-targets
 	cargo test --workspace -- --test-threads 2
 	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml
+	$(PROXY_CONFIG_SYNC)
 	tests/containers/e2e.sh
 
 lint:
@@ -46,8 +47,21 @@ bench: deps
 # (tests/containers/e2e.sh: images from the dev binaries, one server container and eight simulators on a
 # compose network, a server kill and replacement; about 2 to 2.5 minutes). It skips only without a Docker
 # engine.
-.PHONY: container-test
+.PHONY: container-test replicas-test
 container-test: deps
 	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml
+	$(PROXY_CONFIG_SYNC)
 	cargo build --workspace --all-targets
 	tests/containers/e2e.sh
+
+# Issue 12, phase 1: three replicas behind HAProxy (tests/containers/replicas.sh: routing by key, a
+# replica killed, NOT_SERVING, replaced, paused; about 1.5 to 2.5 minutes). DSAS_REPLICAS_BENCH=1 adds
+# Step through the proxy against direct.
+replicas-test: deps
+	$(PROXY_CONFIG_SYNC)
+	cargo build --workspace --all-targets
+	tests/containers/replicas.sh
+
+# The Kubernetes ConfigMap of the proxy carries deploy/haproxy/haproxy.cfg verbatim.
+PROXY_CONFIG_SYNC = $(PY) tools/configmap_sync.py deploy/k8s/dsas-proxy.yaml dsas-proxy haproxy.cfg \
+	deploy/haproxy/haproxy.cfg

@@ -5,7 +5,7 @@
 #
 # The service "server" becomes the proxy (the `proxy` target of deploy/Dockerfile, deploy/haproxy/
 # haproxy.cfg): the simulators keep talking to http://server:50051, and what answers is HAProxy, which
-# routes each call by its gain-set key (the dsas-gain-set-id header, or the client's address while
+# routes each call by its gain-set key (the dsas-routing-key header, or the client's address while
 # clients send none) onto a consistent-hash ring of replica1..replica3 and takes a replica out when its
 # grpc.health.v1 check fails. Each replica has its own store volume (sled locks its directory: never
 # one volume for two servers); a replica that is replaced comes back under its name, at its place on the

@@ -1,6 +1,8 @@
 # dsas-server on Kubernetes (>= 1.24 for the native gRPC probes): a Deployment of interchangeable
-# replicas, each with its own gain-set cache, behind one Service. See deploy/README.md ("Beyond one
-# machine") for how the replicas share the work and what a lost replica costs.
+# replicas, each with its own gain-set cache, behind one Service (connection balancing by kube-proxy), and
+# a headless Service that lists them for the proxy (deploy/k8s/dsas-proxy.yaml, routing by key). See
+# deploy/README.md ("Beyond one machine") for how the replicas share the work and what a lost replica
+# costs.
 #
 #   kubectl apply -f deploy/k8s/dsas-server.yaml
 #
@@ -124,6 +126,25 @@ spec:
     - name: metrics
       port: 9464
       targetPort: metrics
+---
+# Headless: DNS answers this name with the address of every ready replica. The proxy
+# (deploy/k8s/dsas-proxy.yaml) builds its ring from it, and the replicas are to find their peers by it
+# (phase 2 of issue 12, deploy/README.md).
+apiVersion: v1
+kind: Service
+metadata:
+  name: dsas-server-peers
+  labels:
+    app.kubernetes.io/name: dsas-server
+spec:
+  clusterIP: None
+  selector:
+    app.kubernetes.io/name: dsas-server
+  ports:
+    - name: grpc
+      port: 50051
+      targetPort: grpc
+      appProtocol: kubernetes.io/h2c
 ---
 # Keep one replica up through voluntary disruptions (node drains, upgrades).
 apiVersion: policy/v1

@@ -1,6 +1,6 @@
-# A fleet of eight simulators, each running the paper's three scenarios against the dsas-server Service
-# (deploy/k8s/dsas-server.yaml); each pod prints its summaries as JSON, so `kubectl logs job/dsas-sim`
-# collects them.
+# A fleet of eight simulators, each running the paper's three scenarios through the proxy
+# (deploy/k8s/dsas-proxy.yaml; http://dsas-server:50051 reaches the replicas without it); each pod prints
+# its summaries as JSON, so `kubectl logs job/dsas-sim` collects them.
 #
 #   kubectl apply -f deploy/k8s/dsas-sim-job.yaml
 #
@@ -34,7 +34,7 @@ spec:
         - name: dsas
           image: dsas-client:latest
           imagePullPolicy: IfNotPresent
-          args: ["run", "paper", "--server", "http://dsas-server:50051", "--out", "/out", "--quiet", "--json"]
+          args: ["run", "paper", "--server", "http://dsas-proxy:50051", "--out", "/out", "--quiet", "--json"]
           resources:
             requests:
               cpu: 250m

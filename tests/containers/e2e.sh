@@ -27,65 +27,18 @@ set -euo pipefail
 
 ROOT=$(cd "$(dirname "$0")/../.." && pwd)
 cd "$ROOT"
-LIMIT=${DSAS_E2E_TIMEOUT:-600}
+TAG=e2e
+FAIL_AFTER=${DSAS_E2E_FAIL_AFTER:-}
+# shellcheck source=tests/containers/lib.sh
+. "$ROOT/tests/containers/lib.sh"
+# The whole run under one bound (600 s by default); skips without a Docker engine.
+ct_bounded "${DSAS_E2E_TIMEOUT:-600}" "$0" "$@"
 
-# The whole run under one bound: re-run this script under timeout(1), which signals the whole process
-# group; the EXIT trap below then tears the project down (within --kill-after).
-if [ -z "${DSAS_E2E_BOUNDED:-}" ]; then
-  if ! command -v docker >/dev/null 2>&1; then
-    echo "SKIP: no docker command on PATH: the containerised end-to-end test needs a Docker engine"
-    exit 0
-  fi
-  set +e
-  info=$(timeout 30 docker info --format '{{.ServerVersion}}' 2>&1)
-  rc=$?
-  info=$(echo $info)
-  set -e
-  if [ $rc = 124 ]; then
-    echo "FAIL: docker info did not answer in 30 s (engine hung?)" >&2
-    exit 1
-  elif [ $rc != 0 ]; then
-    case $info in
-      *[Pp]ermission\ denied*)
-        echo "FAIL: there is a Docker engine but $(id -un) may not use it ($info)" >&2
-        exit 1
-        ;;
-    esac
-    echo "SKIP: no Docker engine ($info): the containerised end-to-end test did not run"
-    exit 0
-  fi
-  export DSAS_E2E_BOUNDED=1
-  exec timeout --kill-after=90 "$LIMIT" "$0" "$@"
-fi
-
-T0=$(date +%s)
-PASSED=0
-log() { printf '[e2e %4ss] %s\n' "$(( $(date +%s) - T0 ))" "$*"; }
-fail() {
-  log "FAIL: $*" >&2
-  exit 1
-}
-pass() {
-  PASSED=$((PASSED + 1))
-  log "ok: $*"
-  [ "${DSAS_E2E_FAIL_AFTER:-}" != "$PASSED" ] || fail "induced failure after check $PASSED (DSAS_E2E_FAIL_AFTER)"
-}
-
-command -v docker-compose >/dev/null 2>&1 || fail "docker-compose (v1) is not installed"
-command -v curl >/dev/null 2>&1 || fail "curl is not installed"
-command -v python3 >/dev/null 2>&1 || fail "python3 is not installed"
+ct_require docker-compose curl python3
 
 BIN_DIR=${DSAS_E2E_BIN_DIR:-target/debug}
-for b in dsas-server dsas; do
-  [ -x "$BIN_DIR/$b" ] || fail "$BIN_DIR/$b is missing: build first (cargo build --workspace --all-targets)"
-done
-
-PROJECT="dsas-e2e-$$-$(date +%s)"
-SERVER_IMAGE="dsas-e2e-server:$PROJECT"
-CLIENT_IMAGE="dsas-e2e-client:$PROJECT"
-BASE_IMAGE=${DSAS_E2E_BASE_IMAGE:-dsas-base:bookworm}
-OUT=$(mktemp -d /tmp/dsas-e2e.XXXXXX)
-CTX=$(mktemp -d /tmp/dsas-e2e-context.XXXXXX)
+ct_project "$BIN_DIR" "${DSAS_E2E_BASE_IMAGE:-dsas-base:bookworm}" \
+  "$ROOT/deploy/compose.yaml" "$ROOT/tests/containers/compose.e2e.yaml"
 REALTIME=${DSAS_E2E_REALTIME:-8}
 SIMS=(sim1 sim2 sim3 sim4 sim5 sim6 sim7 sim8)
 # The two designs (tests/containers/compose.e2e.yaml: A for sim1-sim4, B for sim5-sim8). Each simulator's
@@ -95,10 +48,6 @@ DESIGNS=(a b)
 declare -A TAU1=([a]=0.5 [b]=0.8)
 EXPECTED_SYNTHESES=${#DESIGNS[@]}
 
-export COMPOSE_PROJECT_NAME=$PROJECT
-unset COMPOSE_PROFILES COMPOSE_FILE
-export DSAS_SERVER_IMAGE=$SERVER_IMAGE DSAS_CLIENT_IMAGE=$CLIENT_IMAGE
-export DSAS_GRPC_PUBLISH=127.0.0.1: DSAS_METRICS_PUBLISH=127.0.0.1:
 export DSAS_OUT=$OUT
 # A connect timeout above the client's 2 s default: on a machine loaded by compilations (load 12 on 2
 # cores seen here) a connection at a scenario's start took longer, and the client does not retry that one.
@@ -107,55 +56,14 @@ export DSAS_OUT=$OUT
 # 680 MB of CSV; the summaries (what is checked) are computed over every step either way.
 CONNECT="--connect-timeout-ms 10000"
 export DSAS_RUN_ARGS="--realtime $REALTIME --no-plots --trace-every 100 --max-backoff-ms 500 $CONNECT"
-COMPOSE_FILES=(-f "$ROOT/deploy/compose.yaml" -f "$ROOT/tests/containers/compose.e2e.yaml")
-compose() { timeout 120 docker-compose "${COMPOSE_FILES[@]}" --ansi never "$@"; }
-LABEL_FILTER="label=com.docker.compose.project=$PROJECT"
 
-cleanup() {
-  local rc=$? left
-  trap - EXIT INT TERM
-  set +e
-  # The host syntheses, if still running.
-  left=$(jobs -p)
-  [ -z "$left" ] || kill $left 2>/dev/null
-  if [ $rc != 0 ] && [ -n "${SERVER:-}" ]; then
-    log "failed (exit $rc); server log tail:"
-    timeout 30 docker logs --tail 30 "$SERVER" 2>&1 | sed 's/^/    /'
-  fi
-  log "tearing down $PROJECT"
-  # Containers first, killed (the run is over; nothing to drain), then what compose made for the project.
-  left=$(timeout 30 docker ps -aq --filter "$LABEL_FILTER" 2>/dev/null)
-  [ -z "$left" ] || timeout 60 docker rm -f -v $left >/dev/null 2>&1
-  timeout 60 docker-compose "${COMPOSE_FILES[@]}" --ansi never down --volumes --remove-orphans --timeout 1 \
-    >/dev/null 2>&1 || log "warning: docker-compose down failed"
-  # Anything left with the project's label (e.g. after a failed down).
-  left=$(timeout 30 docker ps -aq --filter "$LABEL_FILTER" 2>/dev/null)
-  [ -z "$left" ] || timeout 60 docker rm -f -v $left >/dev/null 2>&1
-  left=$(timeout 30 docker volume ls -q --filter "$LABEL_FILTER" 2>/dev/null)
-  [ -z "$left" ] || timeout 30 docker volume rm -f $left >/dev/null 2>&1
-  left=$(timeout 30 docker network ls -q --filter "$LABEL_FILTER" 2>/dev/null)
-  [ -z "$left" ] || timeout 30 docker network rm $left >/dev/null 2>&1
-  # The two images, then every untagged step image of the build (each stage carries the label, also
-  # when the build was interrupted). The base image stays: it is the cache of deploy/make-base.sh.
-  timeout 60 docker rmi "$SERVER_IMAGE" "$CLIENT_IMAGE" >/dev/null 2>&1
-  timeout 60 docker image prune -f --filter "label=org.dsas.build=$PROJECT" >/dev/null 2>&1
-  rm -rf "$CTX"
-  if [ -n "${DSAS_E2E_KEEP:-}" ]; then
-    log "output kept in $OUT"
-  else
-    # The simulators wrote as uid 10001: without root, hand their files back through a container.
-    if [ "$(id -u)" != 0 ] && [ -n "$(find "$OUT" ! -user "$(id -u)" -print -quit 2>/dev/null)" ]; then
-      timeout 60 docker run --rm --network none -v "$OUT:/o" "$BASE_IMAGE" chown -R "$(id -u):$(id -g)" /o \
-        >/dev/null 2>&1
-    fi
-    rm -rf "$OUT" || log "warning: could not remove $OUT"
-  fi
-  log "done ($(( $(date +%s) - T0 )) s in all)"
-  exit $rc
+# On any failure, the server's last words; then the teardown (ct_traps).
+on_failure() {
+  [ -n "${SERVER:-}" ] || return 0
+  log "failed (exit $1); server log tail:"
+  timeout 30 docker logs --tail 30 "$SERVER" 2>&1 | sed 's/^/    /'
 }
-trap cleanup EXIT
-trap 'exit 130' INT
-trap 'log "timed out or terminated"; exit 124' TERM
+ct_traps "${DSAS_E2E_KEEP:-}"
 
 # The simulators run as uid 10001 and write their summaries here.
 if [ "$(id -u)" = 0 ]; then chown 10001:10001 "$OUT"; else chmod 0777 "$OUT"; fi
@@ -173,34 +81,9 @@ for d in "${DESIGNS[@]}"; do
 done
 
 # --- images -------------------------------------------------------------------------------------------
-timeout 300 "$ROOT/deploy/make-base.sh" "$BASE_IMAGE" || fail "deploy/make-base.sh $BASE_IMAGE"
-log "base image $BASE_IMAGE ready"
-# The build context: what the builder stage's prebuilt branch reads (deploy/rootfs.sh and the two
-# binaries, in bin/; the proxy stage's configuration, which the legacy builder builds on the way to the
-# server target), the binaries already stripped of debug info as rootfs.sh would strip them. The
-# repository root as context (deploy/README.md) would send the unstripped binaries, and those of
-# target/release too when they exist (170 to 340 MB): 6 to 10 s more on this machine's fuse-overlayfs.
-mkdir -p "$CTX/deploy/haproxy" "$CTX/bin"
-cp deploy/rootfs.sh "$CTX/deploy/"
-cp deploy/haproxy/haproxy.cfg "$CTX/deploy/haproxy/"
-for b in dsas-server dsas; do
-  strip --strip-debug -o "$CTX/bin/$b" "$BIN_DIR/$b" 2>/dev/null || cp "$BIN_DIR/$b" "$CTX/bin/$b"
-done
-# The client first: building the server target builds the client stage too (legacy builder), so this
-# order builds each stage once.
-for target in client server; do
-  image=$SERVER_IMAGE
-  [ $target = server ] || image=$CLIENT_IMAGE
-  timeout 300 docker build -q --force-rm -f deploy/Dockerfile --target $target -t "$image" \
-    --build-arg BASE_IMAGE="$BASE_IMAGE" --build-arg PREBUILT=bin --build-arg BUILD_LABEL="$PROJECT" "$CTX" \
-    >/dev/null 2>"$OUT/build.err" \
-    || { grep -v -e DEPRECATED -e buildx -e '^ *$' "$OUT/build.err" >&2; fail "docker build of the $target image"; }
-done
-for image in "$SERVER_IMAGE" "$CLIENT_IMAGE"; do
-  user=$(docker image inspect -f '{{.Config.User}}' "$image")
-  [ "$user" = 10001:10001 ] || fail "$image runs as '$user', not the unprivileged 10001:10001"
-done
-pass "images built ($(docker image inspect -f '{{.Size}}' "$SERVER_IMAGE" | awk '{printf "%.0f MB", $1/1e6}') server, $(docker image inspect -f '{{.Size}}' "$CLIENT_IMAGE" | awk '{printf "%.0f MB", $1/1e6}') client), both run as 10001:10001"
+# The client first, then the proxy, then the server: each builds the stages before it (legacy builder).
+ct_build "$BIN_DIR" client="$CLIENT_IMAGE" proxy="$PROXY_IMAGE" server="$SERVER_IMAGE"
+pass "images built ($(ct_size "$SERVER_IMAGE") server, $(ct_size "$CLIENT_IMAGE") client), both run as 10001:10001"
 
 for d in "${DESIGNS[@]}"; do
   wait "${SYNTH_PID[$d]}" || { cat "$OUT/host-synth-$d.log" >&2; fail "host synthesis of design $d"; }
@@ -208,34 +91,16 @@ done
 log "host syntheses done"
 
 # --- helpers ------------------------------------------------------------------------------------------
-# cid SERVICE: the id of the service's container (without docker-compose: each of its calls costs ~1 s).
-cid() { docker ps -aq --filter "$LABEL_FILTER" --filter "label=com.docker.compose.service=$1"; }
-wait_healthy() {
-  local cid=$1 deadline=$(( $(date +%s) + $2 )) st
-  while :; do
-    st=$(docker inspect -f '{{.State.Status}} {{.State.Health.Status}}' "$cid")
-    case $st in
-      "running healthy") return 0 ;;
-      running*) ;;
-      *) fail "server container is '$st'" ;;
-    esac
-    [ "$(date +%s)" -lt "$deadline" ] || fail "server not healthy after $2 s ($st)"
-    sleep 0.5
-  done
-}
+cid() { ct_cid "$1"; }
+wait_healthy() { ct_wait_healthy "$@"; }
 METRICS_URL=
 GRPC_ADDR=
 find_ports() {
-  local hp
-  hp=$(docker port "$1" 9464/tcp | grep -m1 '^127\.0\.0\.1:') || fail "metrics port not published on loopback"
-  METRICS_URL="http://$hp/metrics"
-  GRPC_ADDR=$(docker port "$1" 50051/tcp | grep -m1 '^127\.0\.0\.1:') || fail "gRPC port not published on loopback"
+  METRICS_URL="http://$(ct_port "$1" 9464)/metrics"
+  GRPC_ADDR=$(ct_port "$1" 50051)
 }
-# metric NAME: the sum over its series (counters and gauges), or empty when the server cannot be read.
-metric() {
-  curl -fsS --max-time 5 "$METRICS_URL" 2>/dev/null |
-    awk -v n="$1" '$1 == n || index($1, n "{") == 1 { s += $2; f = 1 } END { if (f) printf "%.0f\n", s }'
-}
+# metric NAME: the sum over its series at the server, or empty when the server cannot be read.
+metric() { ct_metric "$METRICS_URL" "$1"; }
 # The simulator containers (their ids, once started) and how many still run.
 declare -A CID=()
 running_sims() { docker inspect -f '{{.State.Status}}' "${CID[@]}" | grep -c '^running' || true; }
