@@ -33,6 +33,7 @@ test: deps
 	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml
 	$(PROXY_CONFIG_SYNC)
 	tests/containers/e2e.sh
+	tests/containers/replicas.sh
 
 lint:
 	cargo fmt --all -- --check
@@ -42,7 +43,7 @@ bench: deps
 	cargo bench -p dsas-control --bench pdc
 	tools/bench_synthesis.sh 3
 
-# Deployment checks (issue 5), also the last steps of `make test`: the Kubernetes manifests against the
+# Deployment checks (issue 5), also steps of `make test`: the Kubernetes manifests against the
 # API schemas bundled with kubernetes-validate (offline), then the containerised end-to-end test
 # (tests/containers/e2e.sh: images from the dev binaries, one server container and eight simulators on a
 # compose network, a server kill and replacement; about 2 to 2.5 minutes). It skips only without a Docker
@@ -54,9 +55,9 @@ container-test: deps
 	cargo build --workspace --all-targets
 	tests/containers/e2e.sh
 
-# Issue 12, phase 1: three replicas behind HAProxy (tests/containers/replicas.sh: routing by key, a
-# replica killed, NOT_SERVING, replaced, paused; about 1.5 to 2.5 minutes). DSAS_REPLICAS_BENCH=1 adds
-# Step through the proxy against direct.
+# Issue 12, phase 1, also the last step of `make test`: three replicas behind HAProxy
+# (tests/containers/replicas.sh: routing by key, a replica killed, NOT_SERVING, replaced, paused; about
+# 1.5 to 2.5 minutes). DSAS_REPLICAS_BENCH=1 adds Step through the proxy against direct.
 replicas-test: deps
 	$(PROXY_CONFIG_SYNC)
 	cargo build --workspace --all-targets

@@ -65,8 +65,8 @@ data:
         timeout client 10m
         timeout server 10m
         timeout check 1s
-        # A request that cannot be connected to its replica (it just died) is retried once on the same one,
-        # then on the next replica of the ring (consistent hashing skips the failed server).
+        # A request that cannot be connected to its replica (it just died, and the checks have not taken it
+        # out yet) is retried, at most twice, each time on another replica: the next one of the ring.
         retries 2
         option redispatch 1
 
