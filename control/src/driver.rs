@@ -57,14 +57,6 @@ impl DriverModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::vehicle::{a_matrix, a_v_matrix};
-
-    fn max_real_eig(a: &nalgebra::Matrix6<f64>) -> f64 {
-        a.complex_eigenvalues()
-            .iter()
-            .map(|l| l.re)
-            .fold(f64::MIN, f64::max)
-    }
 
     #[test]
     fn state_gain_equals_the_angle_form() {
@@ -80,17 +72,5 @@ mod tests {
         let m = DriverModel::new(&VehicleParams::default(), &DriverParams::default());
         let x = Vector6::new(0.0, 0.0, 0.0, 0.3, 0.0, 0.0);
         assert!(m.torque(&x, 15.0) < 0.0);
-    }
-
-    #[test]
-    fn driver_alone_steers_the_car_back_and_without_driver_it_drifts() {
-        let p = VehicleParams::default();
-        let d = DriverParams::default();
-        for v in [9.0, 15.0, 20.0, 25.0] {
-            let closed = max_real_eig(&a_v_matrix(&p, &d, v));
-            assert!(closed < 0.0, "driver loop unstable at v = {v}: {closed}");
-            // Without a driver the lane offset integrates: a zero eigenvalue at best.
-            assert!(max_real_eig(&a_matrix(&p, v)) > -1e-9);
-        }
     }
 }

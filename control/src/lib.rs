@@ -5,8 +5,9 @@
 //! | module | paper |
 //! | --- | --- |
 //! | [`params`] | Table 1, design data (23)-(24) |
-//! | [`vehicle`] | (1)-(3), (7) |
+//! | [`vehicle`] | (1)-(3) |
 //! | [`driver`] | (4)-(6), sign corrected |
+//! | [`closed_loop`] | (7): the driver in the loop |
 //! | [`activity`] | (11) |
 //! | [`weighting`] | (9) |
 //! | [`polytope`] | (12)-(13), (23) |
@@ -18,6 +19,7 @@
 
 pub mod activity;
 pub mod canonical;
+pub mod closed_loop;
 pub mod driver;
 pub mod error;
 pub mod gainset;

@@ -5,8 +5,9 @@
 
 use nalgebra::{Matrix6, Vector6};
 
+use crate::closed_loop::a_v_affine;
 use crate::params::{DesignSpec, DriverParams, VehicleParams};
-use crate::vehicle::{a_v_affine, b_vector};
+use crate::vehicle::b_vector;
 
 /// Number of rules r.
 pub const R: usize = 8;
@@ -92,7 +93,7 @@ impl Vertices {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::vehicle::a_v_matrix;
+    use crate::closed_loop::a_v_matrix;
 
     #[test]
     fn memberships_are_a_convex_combination_that_reproduces_the_model() {

@@ -1,11 +1,11 @@
-//! Road-vehicle model with steering column, eq. (1)-(3), and the driver-in-the-loop model (7).
+//! Road-vehicle model with steering column, eq. (1)-(3). The driver closes the loop in
+//! [`crate::closed_loop`] (7).
 //!
 //! State `x = [v_y, r, psi_l, y_l, delta, delta_dot]`; `delta` is the road-wheel angle.
 
 use nalgebra::{Matrix6, Vector6};
 
-use crate::driver::DriverModel;
-use crate::params::{DriverParams, VehicleParams};
+use crate::params::VehicleParams;
 
 /// Number of states.
 pub const N_X: usize = 6;
@@ -101,34 +101,6 @@ pub fn b_w_vector(p: &VehicleParams) -> Vector6<f64> {
     )
 }
 
-/// Driver-in-the-loop `A_v(v_x)` of (7): `A(v_x) + B k_d(v_x)^T` where `T_d = k_d^T x` is (6).
-pub fn a_v_matrix(p: &VehicleParams, d: &DriverParams, v_x: f64) -> Matrix6<f64> {
-    let k_d = DriverModel::new(p, d).state_gain(v_x);
-    a_matrix(p, v_x) + b_vector(p) * k_d.transpose()
-}
-
-/// `A_v(v_x) = A_0 + v_x A_1 + (1/v_x) A_2`: the affine decomposition the sector-nonlinearity T-S model
-/// (12) is built on. Obtained from three evaluations of (7), which is exact since every entry of (7) is a
-/// combination of `1`, `v_x` and `1/v_x`.
-pub fn a_v_affine(p: &VehicleParams, d: &DriverParams) -> [Matrix6<f64>; 3] {
-    // Solve [1 v 1/v] c = A_v(v) at v = 1, 2, 4 entry-wise.
-    let vs = [1.0_f64, 2.0, 4.0];
-    let a = vs.map(|v| a_v_matrix(p, d, v));
-    let m = nalgebra::Matrix3::from_fn(|i, j| match j {
-        0 => 1.0,
-        1 => vs[i],
-        _ => 1.0 / vs[i],
-    });
-    let inv = m
-        .try_inverse()
-        .expect("the 3x3 Vandermonde-like matrix at v = 1, 2, 4 is invertible");
-    let mut out = [Matrix6::zeros(); 3];
-    for (k, o) in out.iter_mut().enumerate() {
-        *o = a[0] * inv[(k, 0)] + a[1] * inv[(k, 1)] + a[2] * inv[(k, 2)];
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -144,16 +116,5 @@ mod tests {
         assert!((c.t_s4 + 300.0).abs() < 1e-12);
         // T_s3 = -94270 * 0.13 / (0.05 * 256)
         assert!((c.t_s3 + 94270.0 * 0.13 / 12.8).abs() < 1e-9);
-    }
-
-    #[test]
-    fn affine_decomposition_reproduces_a_v() {
-        let p = VehicleParams::default();
-        let d = DriverParams::default();
-        let [a0, a1, a2] = a_v_affine(&p, &d);
-        for v in [9.0, 12.3, 25.0] {
-            let err = (a0 + a1 * v + a2 / v - a_v_matrix(&p, &d, v)).abs().max();
-            assert!(err < 1e-9, "v = {v}: {err}");
-        }
     }
 }

@@ -6,10 +6,11 @@
 use nalgebra::{DMatrix, Matrix6, RowVector6};
 use serde::{Deserialize, Serialize};
 
+use crate::closed_loop::a_v_matrix;
 use crate::params::{DriverParams, VehicleParams};
 use crate::polytope::R;
 use crate::theorem1::{Certificate, Instance, Objective};
-use crate::vehicle::{a_v_matrix, b_vector};
+use crate::vehicle::b_vector;
 
 /// Grid of the frozen-loop check.
 pub const GRID_SPEEDS: usize = 33;
