@@ -23,6 +23,7 @@ pub mod closed_loop;
 pub mod driver;
 pub mod error;
 pub mod gainset;
+pub mod id;
 pub mod law;
 pub mod lmi;
 pub mod params;
@@ -38,6 +39,7 @@ pub mod weighting;
 
 pub use error::ControlError;
 pub use gainset::GainSet;
+pub use id::GainSetId;
 pub use law::{LawInput, LawOutput, PdcLaw};
 pub use params::Problem;
 pub use synthesis::{synthesize, ALGORITHM_VERSION};

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use crate::id::{GainSetId, ParseIdError};
+use dsas_control::id::{GainSetId, ParseIdError};
 
 /// Everything that can go wrong in this crate.
 #[derive(Debug, thiserror::Error)]

@@ -1,8 +1,9 @@
 //! dsas-gain-store: a content-addressed, versioned, checksummed cache of
 //! synthesised gain sets on [sled](https://docs.rs/sled/0.34.7).
 //!
-//! The crate knows nothing of gRPC or of the control mathematics: a payload
-//! is opaque bytes (the server stores an encoded protobuf `GainSet`).
+//! The crate knows nothing of gRPC or of the control mathematics (it takes
+//! only the id type from `dsas-control`): a payload is opaque bytes (the
+//! server stores an encoded protobuf `GainSet`).
 //!
 //! ```
 //! use dsas_gain_store::{GainSetId, GainStore};
@@ -70,11 +71,11 @@
 //! same id replaces it. No input bytes make the crate panic.
 
 mod error;
-mod id;
 mod record;
 mod store;
 
+/// The id type is `dsas-control`'s ([`dsas_control::id`]), re-exported: the store's keys.
+pub use dsas_control::id::{GainSetId, ParseIdError, ID_DOMAIN_TAG, ID_HEX_LEN, ID_LEN};
 pub use error::{CorruptReason, StoreError};
-pub use id::{GainSetId, ParseIdError, ID_DOMAIN_TAG, ID_HEX_LEN, ID_LEN};
 pub use record::{HEADER_LEN, RECORD_FORMAT_VERSION, RECORD_MAGIC};
 pub use store::{GainStore, ListEntry, PutOutcome, RecordInfo, RecordKey, DEFAULT_LOCK_WAIT};

@@ -1,7 +1,7 @@
 //! The on-disk record format: encoding and verification.
 
 use crate::error::CorruptReason;
-use crate::id::{GainSetId, ID_LEN};
+use dsas_control::id::{GainSetId, ID_LEN};
 
 /// Magic bytes at the start of every record.
 pub const RECORD_MAGIC: [u8; 8] = *b"DSASGAIN";

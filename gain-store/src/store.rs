@@ -5,8 +5,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use crate::error::StoreError;
-use crate::id::GainSetId;
 use crate::record;
+use dsas_control::id::GainSetId;
 
 /// Name of the sled tree holding the records (one key per gain set).
 const TREE_NAME: &[u8] = b"dsas-gain-sets";

@@ -1,4 +1,6 @@
-//! Content-addressed gain-set identifiers.
+//! Content-addressed gain-set identifiers: the SHA-256 of an algorithm version and a problem's canonical
+//! bytes ([`crate::canonical`]). The gain store keys its records by them and the wire carries their hex
+//! form; `dsas_proto::gain_set_id` is the one derivation of a problem's id.
 
 use std::fmt;
 use std::str::FromStr;
