@@ -13,7 +13,6 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use dsas_control::law::Fault;
 use dsas_control::{GainSet, LawInput, LawOutput, Problem};
 use dsas_proto::v1 as pb;
 use dsas_proto::v1::shared_control_client::SharedControlClient;
@@ -194,7 +193,7 @@ impl Remote {
     /// set (with the server's id) and whether the server had it stored already.
     pub fn synthesize(&mut self, problem: &Problem) -> Result<(GainSet, bool), RemoteError> {
         let mut c = self.client()?;
-        let req = self.request(dsas_server::convert::problem_to_request(problem));
+        let req = self.request(pb::SynthesizeRequest::from(problem));
         let res = self.rt.block_on(c.synthesize(req));
         let resp = match res {
             Ok(r) => r.into_inner(),
@@ -206,8 +205,7 @@ impl Remote {
         let g = resp
             .gain_set
             .ok_or_else(|| RemoteError::Decode("SynthesizeResponse without gain_set".into()))?;
-        let g = dsas_server::convert::gain_set_from_pb(&g)
-            .map_err(|e| RemoteError::Decode(e.to_string()))?;
+        let g = GainSet::try_from(&g).map_err(|e| RemoteError::Decode(e.to_string()))?;
         Ok((g, resp.cached))
     }
 
@@ -222,7 +220,7 @@ impl Remote {
                 return Err(RemoteError::Status(s));
             }
         };
-        dsas_server::convert::gain_set_from_pb(&g).map_err(|e| RemoteError::Decode(e.to_string()))
+        GainSet::try_from(&g).map_err(|e| RemoteError::Decode(e.to_string()))
     }
 
     fn drop_channel_on(&mut self, s: &Status) {
@@ -278,15 +276,6 @@ pub struct RemoteController {
     latencies: Option<Vec<u32>>,
 }
 
-const FAULTS: [Fault; 6] = [
-    Fault::NonFiniteState,
-    Fault::NonFiniteSpeed,
-    Fault::NonFiniteDriverTorque,
-    Fault::NonFiniteDriverState,
-    Fault::SpeedOutOfRange,
-    Fault::DriverStateOutOfRange,
-];
-
 impl RemoteController {
     /// Record every successful round trip's duration (for `dsas fleet`).
     pub fn record_latencies(&mut self, capacity: usize) {
@@ -298,27 +287,12 @@ impl RemoteController {
     }
 
     fn request(&self, seq: u64, t: f64, input: &LawInput, first: bool) -> pb::StepRequest {
-        let s = &input.state;
-        pb::StepRequest {
-            gain_set_id: if first {
-                self.gain_set_id.clone()
-            } else {
-                String::new()
-            },
-            seq,
-            t,
-            state: Some(pb::VehicleState {
-                v_y: s[0],
-                r: s[1],
-                psi_l: s[2],
-                y_l: s[3],
-                delta: s[4],
-                delta_dot: s[5],
-            }),
-            v_x: input.v_x,
-            driver_torque: input.driver_torque,
-            driver_state: input.driver_state,
-        }
+        let id = if first {
+            self.gain_set_id.clone()
+        } else {
+            String::new()
+        };
+        pb::StepRequest::from_law_input(id, seq, t, input)
     }
 
     fn lost(&mut self, why: String) -> Unavailable {
@@ -372,34 +346,6 @@ impl RemoteController {
         };
         self.remote.within(timeout, fut)
     }
-
-    fn output(resp: &pb::StepResponse) -> Result<LawOutput, String> {
-        let memberships: [f64; 8] = resp
-            .memberships
-            .as_slice()
-            .try_into()
-            .map_err(|_| format!("{} memberships, expected 8", resp.memberships.len()))?;
-        let fault = if resp.fault.is_empty() {
-            None
-        } else {
-            match FAULTS.iter().find(|f| f.as_str() == resp.fault) {
-                Some(f) => Some(*f),
-                None => return Err(format!("server fault: {}", resp.fault)),
-            }
-        };
-        Ok(LawOutput {
-            assist_torque: resp.assist_torque,
-            u: resp.u,
-            u_sat: resp.u_sat,
-            saturated: resp.saturated,
-            mu: resp.mu,
-            theta_d: resp.theta_d,
-            memberships,
-            lyapunov: resp.lyapunov,
-            in_invariant_set: resp.in_invariant_set,
-            fault,
-        })
-    }
 }
 
 impl Controller for RemoteController {
@@ -451,7 +397,7 @@ impl Controller for RemoteController {
         if let Some(l) = self.latencies.as_mut() {
             l.push(started.elapsed().as_nanos().min(u32::MAX as u128) as u32);
         }
-        Self::output(&resp).map_err(Unavailable)
+        LawOutput::try_from(&resp).map_err(|e| Unavailable(e.to_string()))
     }
 }
 

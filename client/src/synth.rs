@@ -9,11 +9,7 @@ use dsas_control::{ControlError, GainSet, Problem};
 
 /// The id the gain store gives `problem`'s gain set.
 pub fn gain_set_id(problem: &Problem) -> String {
-    dsas_gain_store::GainSetId::derive(
-        dsas_control::ALGORITHM_VERSION,
-        &dsas_control::canonical::canonical_bytes(problem),
-    )
-    .to_hex()
+    dsas_proto::gain_set_id(problem).to_hex()
 }
 
 /// `dsas_control::synthesize` with the id set.

@@ -47,10 +47,7 @@ fn seed_store(dir: &Path) -> String {
     let id = GainSetId::parse_hex(&g.id).expect("fixture id");
     let store = GainStore::open(dir).expect("store");
     store
-        .put(
-            &id,
-            &dsas_server::convert::gain_set_to_pb(&g).encode_to_vec(),
-        )
+        .put(&id, &dsas_proto::v1::GainSet::from(&g).encode_to_vec())
         .expect("put");
     store.flush().expect("flush");
     g.id

@@ -30,6 +30,21 @@ pub enum Fault {
 }
 
 impl Fault {
+    /// Every fault, in declaration order.
+    pub const ALL: [Fault; 6] = [
+        Fault::NonFiniteState,
+        Fault::NonFiniteSpeed,
+        Fault::NonFiniteDriverTorque,
+        Fault::NonFiniteDriverState,
+        Fault::SpeedOutOfRange,
+        Fault::DriverStateOutOfRange,
+    ];
+
+    /// The fault whose [`Fault::as_str`] is `code`.
+    pub fn from_code(code: &str) -> Option<Fault> {
+        Fault::ALL.into_iter().find(|f| f.as_str() == code)
+    }
+
     /// A stable, human-readable code (the `fault` field of `StepResponse`).
     pub fn as_str(self) -> &'static str {
         match self {
@@ -275,6 +290,20 @@ mod tests {
     use super::*;
     use crate::activity::theta_d;
     use crate::params::DesignSpec;
+
+    #[test]
+    fn fault_codes_are_distinct_and_parse_back() {
+        for f in Fault::ALL {
+            assert_eq!(Fault::from_code(f.as_str()), Some(f));
+            let same = Fault::ALL
+                .iter()
+                .filter(|g| g.as_str() == f.as_str())
+                .count();
+            assert_eq!(same, 1, "{f:?}");
+        }
+        assert_eq!(Fault::from_code("state: missing"), None);
+        assert_eq!(Fault::from_code(""), None);
+    }
     use crate::weighting::mu;
 
     /// A few units in the last place of values of order one (`theta_d = 1 - exp(..)` carries the rounding

@@ -1,15 +1,53 @@
-//! dsas-proto: the `dsas.v1` protocol of the gain service.
+//! dsas-proto: the API of the gain service, the one place of the wire.
 //!
-//! - [`v1`]: the generated messages, the `SharedControl` client
+//! - [`v1`]: the generated `dsas.v1` messages, the `SharedControl` client
 //!   ([`v1::shared_control_client::SharedControlClient`]) and server
 //!   ([`v1::shared_control_server::SharedControlServer`]).
+//! - Every conversion between those messages and the `dsas_control` types, as `From`/`TryFrom`
+//!   (problem, gain set, the Step sample and reply) and inherent constructors on the messages. The
+//!   request side applies the paper's defaults to unset fields (see the table below).
+//! - [`gain_set_id`]: the one derivation of a problem's gain-set id (the store's key, the wire's
+//!   `GainSet.id`, the client's cache name).
 //! - [`bench::v1`]: the benchmark's echo service `dsas.bench.v1.StepEcho` (client and server).
 //! - [`FILE_DESCRIPTOR_SET`]: the encoded `google.protobuf.FileDescriptorSet` of `dsas/v1/*.proto`,
 //!   for gRPC server reflection and for schema checks (proto3 JSON names).
 //!
 //! The `.proto` sources live in `proto/dsas/v1/`. Their proto3 JSON names equal the serde names of the
-//! `dsas_control` types (`massKg`, `kD1NmPerRad`, `tau1Candidates`, ...); the conversions between the
-//! two are in `dsas_server::convert`.
+//! `dsas_control` types (`massKg`, `kD1NmPerRad`, `tau1Candidates`, ...); a test checks it.
+//!
+//! # Conversions
+//!
+//! | from | to | |
+//! | --- | --- | --- |
+//! | `&v1::SynthesizeRequest`, `&v1::Problem` | `Problem` | `TryFrom` (unset fields: defaults) |
+//! | `&Problem` | `v1::Problem`, `v1::SynthesizeRequest` | `From` (every field set) |
+//! | `&v1::GainSet` | `GainSet` | `TryFrom` ([`GainSetDecodeError`]: shapes the law needs) |
+//! | `&GainSet` | `v1::GainSet` | `From` |
+//! | `&LawInput` | `v1::StepRequest` | [`v1::StepRequest::from_law_input`] |
+//! | `&v1::StepRequest` | `LawInput` | [`v1::StepRequest::law_input`] |
+//! | `&LawOutput` | `v1::StepResponse` | [`v1::StepResponse::from_law`] |
+//! | `&v1::StepResponse` | `LawOutput` | `TryFrom` ([`StepDecodeError`]) |
+
+mod gain_set;
+mod problem;
+mod step;
+
+use dsas_control::canonical::canonical_bytes;
+use dsas_control::{GainSetId, Problem, ALGORITHM_VERSION};
+
+pub use gain_set::GainSetDecodeError;
+pub use step::StepDecodeError;
+
+/// The id of `problem`'s gain set: the hash of [`ALGORITHM_VERSION`] and the problem's canonical bytes
+/// ([`GainSetId::derive`]). Problems equal field for field have the same id, whoever computes it.
+pub fn gain_set_id(problem: &Problem) -> GainSetId {
+    GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(problem))
+}
+
+/// An absent message is the default value.
+fn or_default<'a, M: 'a, T: Default + From<&'a M>>(m: Option<&'a M>) -> T {
+    m.map(T::from).unwrap_or_default()
+}
 
 /// Package `dsas.v1`.
 pub mod v1 {

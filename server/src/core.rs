@@ -4,17 +4,16 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;
 
-use dsas_control::canonical::canonical_bytes;
 use dsas_control::retarget::{theorem_problem, with_activity};
 use dsas_control::validate::validate;
-use dsas_control::{PdcLaw, Problem, ALGORITHM_VERSION};
+use dsas_control::{GainSet, PdcLaw, Problem};
 use dsas_gain_store::{GainSetId, GainStore, RecordKey};
+use dsas_proto::gain_set_id;
 use dsas_proto::v1 as pb;
 use prost::Message;
 use tokio::sync::{watch, Semaphore};
 use tracing::{info, warn};
 
-use crate::convert::{gain_set_from_pb, gain_set_to_pb, problem_from_request};
 use crate::error::ServiceError;
 use crate::metrics::Metrics;
 
@@ -167,7 +166,7 @@ impl Core {
     /// The Step law of gain set `id`.
     pub async fn resolve_law(&self, id: GainSetId) -> Result<ResolvedLaw, ServiceError> {
         let g = self.get(id).await?;
-        let cg = gain_set_from_pb(&g).map_err(|e| ServiceError::Undecodable {
+        let cg = GainSet::try_from(&*g).map_err(|e| ServiceError::Undecodable {
             id: id.to_hex(),
             reason: e.to_string(),
         })?;
@@ -250,13 +249,13 @@ impl Core {
         problem: &Problem,
         id: GainSetId,
     ) -> Result<Arc<pb::GainSet>, ServiceError> {
-        let g0 = gain_set_from_pb(base).map_err(|e| ServiceError::Undecodable {
+        let g0 = GainSet::try_from(base).map_err(|e| ServiceError::Undecodable {
             id: base.id.clone(),
             reason: e.to_string(),
         })?;
         let mut g = with_activity(&g0, &problem.driver)?;
         g.id = id.to_hex();
-        let g = gain_set_to_pb(&g);
+        let g = pb::GainSet::from(&g);
         let store = self.store().await?;
         let bytes = g.encode_to_vec();
         Self::blocking(move || Ok(store.put(&id, &bytes)?)).await?;
@@ -277,15 +276,15 @@ impl Core {
         req: &pb::SynthesizeRequest,
     ) -> Result<(Arc<pb::GainSet>, bool), ServiceError> {
         self.metrics.synthesize_requests.inc();
-        let problem = problem_from_request(req)?;
+        let problem = Problem::try_from(req)?;
         validate(&problem)?;
-        let id = GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(&problem));
+        let id = gain_set_id(&problem);
         if let Some(g) = self.lookup_usable(id).await? {
             self.metrics.gain_cache_hits.inc();
             return Ok((g, true));
         }
         let base_problem = theorem_problem(&problem);
-        let base_id = GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(&base_problem));
+        let base_id = gain_set_id(&base_problem);
         if base_id != id {
             if let Some(g0) = self.lookup_usable(base_id).await? {
                 self.metrics.gain_cache_hits.inc();
@@ -379,7 +378,7 @@ impl Core {
                 }
             };
             gs.id = id.to_hex();
-            let g = gain_set_to_pb(&gs);
+            let g = pb::GainSet::from(&gs);
             store.put(&id, &g.encode_to_vec())?;
             info!(
                 gain_set_id = %id,

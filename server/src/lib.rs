@@ -27,7 +27,6 @@
 
 pub mod auth;
 pub mod config;
-pub mod convert;
 pub mod core;
 pub mod error;
 pub mod metrics;

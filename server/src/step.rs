@@ -8,7 +8,6 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Instant;
 
-use dsas_control::law::LawInput;
 use dsas_proto::v1 as pb;
 use tokio::sync::{watch, OwnedSemaphorePermit};
 use tokio_stream::Stream;
@@ -36,33 +35,11 @@ pub fn evaluate(law: &ResolvedLaw, req: &pb::StepRequest) -> pb::StepResponse {
         } else {
             None
         };
-    let out = match (server_fault, &req.state) {
-        (None, Some(s)) => law.law.evaluate(&LawInput {
-            state: [s.v_y, s.r, s.psi_l, s.y_l, s.delta, s.delta_dot],
-            v_x: req.v_x,
-            driver_torque: req.driver_torque,
-            driver_state: req.driver_state,
-        }),
+    let out = match (server_fault, req.law_input()) {
+        (None, Some(input)) => law.law.evaluate(&input),
         _ => Default::default(),
     };
-    let fault = server_fault.or(out.fault.map(|f| f.as_str()));
-    pb::StepResponse {
-        seq: req.seq,
-        assist_torque: if fault.is_some() {
-            0.0
-        } else {
-            out.assist_torque
-        },
-        u: out.u,
-        u_sat: out.u_sat,
-        saturated: out.saturated,
-        mu: out.mu,
-        theta_d: out.theta_d,
-        memberships: out.memberships.to_vec(),
-        lyapunov: out.lyapunov,
-        in_invariant_set: out.in_invariant_set,
-        fault: fault.map(str::to_owned).unwrap_or_default(),
-    }
+    pb::StepResponse::from_law(req.seq, &out, server_fault)
 }
 
 type Resolve = Pin<

@@ -217,7 +217,7 @@ async fn step_answers_two_messages_with_the_law_of_the_gain_set() {
         .await
         .unwrap()
         .into_inner();
-    let law = PdcLaw::from_gain_set(&dsas_server::convert::gain_set_from_pb(&g).unwrap());
+    let law = PdcLaw::from_gain_set(&dsas_control::GainSet::try_from(&g).unwrap());
 
     // The second message leaves gain_set_id empty: only the first must carry it.
     let reqs = vec![step_req(&id, 10, 0.2), step_req("", 11, -0.1)];

@@ -594,7 +594,7 @@ pub async fn measure(args: &StepArgs) -> Result<StepReport, String> {
     let request = match &args.problem {
         Some(p) => {
             let problem: dsas_control::Problem = crate::synth::read_json(p, "--problem")?;
-            dsas_server::convert::problem_to_request(&problem)
+            SynthesizeRequest::from(&problem)
         }
         None => SynthesizeRequest::default(),
     };
