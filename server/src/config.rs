@@ -34,19 +34,39 @@ impl fmt::Display for MetricsListen {
     }
 }
 
+/// The defaults, written once: clap's `default_value`s and [`Config::default`] both use them.
+pub mod defaults {
+    /// `--listen` (and `healthcheck --addr`).
+    pub const LISTEN: &str = "127.0.0.1:50051";
+    /// `--store`.
+    pub const STORE: &str = "dsas-store";
+    /// `--metrics-listen` of the process ([`super::Config::default`], for in-process servers, is off).
+    pub const METRICS_LISTEN: &str = "127.0.0.1:9464";
+    /// `--max-pending-syntheses`.
+    pub const MAX_PENDING_SYNTHESES: usize = 64;
+    /// `--max-step-streams`.
+    pub const MAX_STEP_STREAMS: usize = 1024;
+    /// `--max-concurrent-streams`.
+    pub const MAX_CONCURRENT_STREAMS: u32 = 1024;
+    /// `--max-message-bytes`.
+    pub const MAX_MESSAGE_BYTES: usize = 4 * 1024 * 1024;
+    /// `--shutdown-grace-secs`.
+    pub const SHUTDOWN_GRACE_SECS: f64 = 10.0;
+}
+
 /// The server's configuration (everything but the listen address is used by [`crate::serve`]).
 #[derive(Args, Clone, PartialEq)]
 pub struct Config {
     /// gRPC listen address (`127.0.0.1:0` picks a free port; the bound address is printed).
-    #[arg(long, env = "DSAS_LISTEN", default_value = "127.0.0.1:50051")]
+    #[arg(long, env = "DSAS_LISTEN", default_value = defaults::LISTEN)]
     pub listen: SocketAddr,
 
     /// Directory of the sled gain store (created if missing).
-    #[arg(long, env = "DSAS_STORE", default_value = "dsas-store")]
+    #[arg(long, env = "DSAS_STORE", default_value = defaults::STORE)]
     pub store: PathBuf,
 
     /// Prometheus `/metrics` listen address, or `off`.
-    #[arg(long, env = "DSAS_METRICS_LISTEN", default_value = "127.0.0.1:9464")]
+    #[arg(long, env = "DSAS_METRICS_LISTEN", default_value = defaults::METRICS_LISTEN)]
     pub metrics_listen: MetricsListen,
 
     /// Syntheses run at once on the blocking pool (default: the number of cores).
@@ -54,19 +74,19 @@ pub struct Config {
     pub max_concurrent_syntheses: Option<usize>,
 
     /// Distinct syntheses running or queued; a new one beyond it is RESOURCE_EXHAUSTED.
-    #[arg(long, env = "DSAS_MAX_PENDING_SYNTHESES", default_value_t = 64)]
+    #[arg(long, env = "DSAS_MAX_PENDING_SYNTHESES", default_value_t = defaults::MAX_PENDING_SYNTHESES)]
     pub max_pending_syntheses: usize,
 
     /// Step streams open at once over all connections; one more is RESOURCE_EXHAUSTED.
-    #[arg(long, env = "DSAS_MAX_STEP_STREAMS", default_value_t = 1024)]
+    #[arg(long, env = "DSAS_MAX_STEP_STREAMS", default_value_t = defaults::MAX_STEP_STREAMS)]
     pub max_step_streams: usize,
 
     /// HTTP/2 concurrent streams per connection.
-    #[arg(long, env = "DSAS_MAX_CONCURRENT_STREAMS", default_value_t = 1024)]
+    #[arg(long, env = "DSAS_MAX_CONCURRENT_STREAMS", default_value_t = defaults::MAX_CONCURRENT_STREAMS)]
     pub max_concurrent_streams: u32,
 
     /// Largest gRPC message accepted or sent, bytes.
-    #[arg(long, env = "DSAS_MAX_MESSAGE_BYTES", default_value_t = 4 * 1024 * 1024)]
+    #[arg(long, env = "DSAS_MAX_MESSAGE_BYTES", default_value_t = defaults::MAX_MESSAGE_BYTES)]
     pub max_message_bytes: usize,
 
     /// PEM certificate chain; with --tls-key, serve gRPC over TLS.
@@ -82,7 +102,7 @@ pub struct Config {
     pub auth_token: Option<String>,
 
     /// On SIGTERM/SIGINT, how long in-flight RPCs may take to finish before the server exits anyway.
-    #[arg(long, env = "DSAS_SHUTDOWN_GRACE_SECS", default_value_t = 10.0)]
+    #[arg(long, env = "DSAS_SHUTDOWN_GRACE_SECS", default_value_t = defaults::SHUTDOWN_GRACE_SECS)]
     pub shutdown_grace_secs: f64,
 }
 
@@ -90,18 +110,18 @@ impl Default for Config {
     /// The embedded defaults, without reading the environment (for in-process servers); metrics off.
     fn default() -> Self {
         Self {
-            listen: "127.0.0.1:50051".parse().expect("valid address"),
-            store: PathBuf::from("dsas-store"),
+            listen: defaults::LISTEN.parse().expect("valid address"),
+            store: PathBuf::from(defaults::STORE),
             metrics_listen: MetricsListen(None),
             max_concurrent_syntheses: None,
-            max_pending_syntheses: 64,
-            max_step_streams: 1024,
-            max_concurrent_streams: 1024,
-            max_message_bytes: 4 * 1024 * 1024,
+            max_pending_syntheses: defaults::MAX_PENDING_SYNTHESES,
+            max_step_streams: defaults::MAX_STEP_STREAMS,
+            max_concurrent_streams: defaults::MAX_CONCURRENT_STREAMS,
+            max_message_bytes: defaults::MAX_MESSAGE_BYTES,
             tls_cert: None,
             tls_key: None,
             auth_token: None,
-            shutdown_grace_secs: 10.0,
+            shutdown_grace_secs: defaults::SHUTDOWN_GRACE_SECS,
         }
     }
 }
@@ -160,7 +180,7 @@ impl fmt::Debug for Config {
 #[derive(Args, Clone, Debug)]
 pub struct HealthcheckArgs {
     /// Server address: `host:port` or a URL (`http://...`, `https://...`).
-    #[arg(long, env = "DSAS_HEALTHCHECK_ADDR", default_value = "127.0.0.1:50051")]
+    #[arg(long, env = "DSAS_HEALTHCHECK_ADDR", default_value = defaults::LISTEN)]
     pub addr: String,
     /// Service to check ("" = the whole server).
     #[arg(long, default_value = "")]
@@ -218,6 +238,21 @@ mod tests {
         assert_eq!(c.max_concurrent_syntheses(), 3);
         let dbg = format!("{c:?}");
         assert!(!dbg.contains("secret") && dbg.contains("<set>"), "{dbg}");
+    }
+
+    #[test]
+    fn default_is_the_flags_defaults_with_metrics_off() {
+        use clap::{CommandFactory, FromArgMatches};
+        // The flags' defaults alone: the environment fallbacks switched off.
+        let cmd = Cli::command().mut_args(|a| a.env(None));
+        let matches = cmd.try_get_matches_from(["dsas-server"]).unwrap();
+        let parsed = Cli::from_arg_matches(&matches).unwrap().config;
+        assert_eq!(parsed.metrics_listen.to_string(), defaults::METRICS_LISTEN);
+        let in_process = Config {
+            metrics_listen: MetricsListen(None),
+            ..parsed
+        };
+        assert!(in_process == Config::default(), "{in_process:?}");
     }
 
     #[test]

@@ -233,7 +233,7 @@ impl Core {
     /// the next put replaces it).
     async fn lookup_usable(&self, id: GainSetId) -> Result<Option<Arc<pb::GainSet>>, ServiceError> {
         match self.lookup(id).await {
-            Err(e) if e.code() == tonic::Code::DataLoss => {
+            Err(e) if e.is_unusable_record() => {
                 warn!(gain_set_id = %id, error = %e, "stored gain set unusable; synthesising again");
                 Ok(None)
             }

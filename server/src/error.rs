@@ -47,6 +47,16 @@ impl ServiceError {
         }
     }
 
+    /// A stored record that cannot be served: corrupt, or not a usable gain set. A caller that can
+    /// produce the gain set again may treat it as absent (the next put replaces it).
+    pub fn is_unusable_record(&self) -> bool {
+        match self {
+            ServiceError::Undecodable { .. } => true,
+            ServiceError::Store(s) => matches!(s.as_ref(), StoreError::Corrupt { .. }),
+            _ => false,
+        }
+    }
+
     /// The gRPC code of this error.
     pub fn code(&self) -> Code {
         match self {
@@ -152,10 +162,17 @@ mod tests {
                 computed: 2,
             },
         };
-        assert_eq!(
-            Status::from(ServiceError::from(corrupt)).code(),
-            Code::DataLoss
-        );
+        let corrupt = ServiceError::from(corrupt);
+        assert!(corrupt.is_unusable_record());
+        assert_eq!(Status::from(corrupt).code(), Code::DataLoss);
+        let undecodable = ServiceError::Undecodable {
+            id: id.to_hex(),
+            reason: "x".into(),
+        };
+        assert!(undecodable.is_unusable_record());
+        assert_eq!(Status::from(undecodable).code(), Code::DataLoss);
+        assert!(!ServiceError::NotFound(id.to_hex()).is_unusable_record());
+        assert!(!ServiceError::Unavailable("closed".into()).is_unusable_record());
         let nf: Status = ServiceError::NotFound(id.to_hex()).into();
         assert_eq!(nf.code(), Code::NotFound);
         assert!(nf.message().contains(&id.to_hex()));

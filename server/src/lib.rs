@@ -30,6 +30,7 @@ pub mod config;
 pub mod core;
 pub mod error;
 pub mod metrics;
+pub mod process;
 pub mod service;
 pub mod step;
 
@@ -49,6 +50,7 @@ use tracing::{error, info, info_span, warn};
 
 pub use crate::config::{Cli, Command, Config, HealthcheckArgs, MetricsListen};
 pub use crate::error::ServiceError;
+pub use crate::process::{find_binary, Announcement, LISTENING_PREFIX};
 
 use crate::auth::BearerAuth;
 use crate::core::{Core, StoreState};
@@ -68,6 +70,12 @@ pub enum ServerError {
     Tls(String),
     #[error("gain store: {0}")]
     Store(String),
+    /// The `dsas-server` executable was not found ([`process::find_binary`]).
+    #[error("{0}")]
+    Binary(String),
+    /// `dsas-server healthcheck` could not ask (the status it got is its `Ok`).
+    #[error("{0}")]
+    Healthcheck(String),
 }
 
 /// The health-reported name of the main service.
@@ -296,7 +304,7 @@ pub async fn shutdown_signal() {
     }
 }
 
-/// The `dsas-server` process: bind, print `dsas-server listening on ADDR` (and
+/// The `dsas-server` process: bind, print the [`Announcement`]s `dsas-server listening on ADDR` (and
 /// `dsas-server metrics on http://ADDR/metrics`) on stdout, serve until SIGTERM/SIGINT.
 pub async fn run(config: Config) -> Result<(), ServerError> {
     use std::io::Write;
@@ -307,13 +315,13 @@ pub async fn run(config: Config) -> Result<(), ServerError> {
     };
     {
         let mut out = std::io::stdout().lock();
-        writeln!(out, "dsas-server listening on {}", listener.local_addr()?)?;
+        writeln!(
+            out,
+            "{}",
+            Announcement::Listening(listener.local_addr()?).line()
+        )?;
         if let Some(l) = &metrics_listener {
-            writeln!(
-                out,
-                "dsas-server metrics on http://{}/metrics",
-                l.local_addr()?
-            )?;
+            writeln!(out, "{}", Announcement::Metrics(l.local_addr()?).line())?;
         }
         out.flush()?;
     }
@@ -321,7 +329,8 @@ pub async fn run(config: Config) -> Result<(), ServerError> {
 }
 
 /// `dsas-server healthcheck`: the serving status of `args.service` as grpc.health.v1 reports it.
-pub async fn healthcheck(args: &HealthcheckArgs) -> Result<ServingStatus, String> {
+pub async fn healthcheck(args: &HealthcheckArgs) -> Result<ServingStatus, ServerError> {
+    let fail = ServerError::Healthcheck;
     use tonic::transport::{Certificate, ClientTlsConfig, Endpoint};
     use tonic_health::pb::health_check_response::ServingStatus as Pb;
     use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
@@ -334,29 +343,29 @@ pub async fn healthcheck(args: &HealthcheckArgs) -> Result<ServingStatus, String
         format!("http://{}", args.addr)
     };
     let timeout = Duration::try_from_secs_f64(args.timeout_secs.max(0.001))
-        .map_err(|e| format!("--timeout-secs: {e}"))?;
+        .map_err(|e| fail(format!("--timeout-secs: {e}")))?;
     let mut endpoint = Endpoint::from_shared(url.clone())
-        .map_err(|e| format!("{url}: {e}"))?
+        .map_err(|e| fail(format!("{url}: {e}")))?
         .connect_timeout(timeout)
         .timeout(timeout);
     if let Some(ca) = &args.tls_ca {
-        let pem = std::fs::read(ca).map_err(|e| format!("{}: {e}", ca.display()))?;
+        let pem = std::fs::read(ca).map_err(|e| fail(format!("{}: {e}", ca.display())))?;
         let mut tls = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(pem));
         if let Some(d) = &args.tls_domain {
             tls = tls.domain_name(d.clone());
         }
-        endpoint = endpoint.tls_config(tls).map_err(|e| e.to_string())?;
+        endpoint = endpoint.tls_config(tls).map_err(|e| fail(e.to_string()))?;
     }
     let channel = tokio::time::timeout(timeout, endpoint.connect())
         .await
-        .map_err(|_| format!("{url}: connect timed out"))?
-        .map_err(|e| format!("{url}: {e}"))?;
+        .map_err(|_| fail(format!("{url}: connect timed out")))?
+        .map_err(|e| fail(format!("{url}: {e}")))?;
     let resp = HealthClient::new(channel)
         .check(HealthCheckRequest {
             service: args.service.clone(),
         })
         .await
-        .map_err(|s| format!("{url}: {:?}: {}", s.code(), s.message()))?;
+        .map_err(|s| fail(format!("{url}: {:?}: {}", s.code(), s.message())))?;
     Ok(match resp.into_inner().status() {
         Pb::Serving => ServingStatus::Serving,
         Pb::NotServing => ServingStatus::NotServing,

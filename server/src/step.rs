@@ -98,8 +98,9 @@ impl StepStream {
         metrics.active_streams.inc();
         let resolve: Resolve = Box::pin(async move {
             let first = inbound.message().await?.ok_or_else(|| {
-                Status::invalid_argument(
-                    "gain_set_id: the stream ended before its first message, which must carry it",
+                ServiceError::bad_request(
+                    "gain_set_id",
+                    "the stream ended before its first message, which must carry it",
                 )
             })?;
             if first.gain_set_id.is_empty() {
@@ -138,7 +139,10 @@ impl Stream for StepStream {
         }
         if this.shutdown.as_mut().poll(cx).is_ready() {
             this.state = State::Done;
-            return Poll::Ready(Some(Err(Status::unavailable("server is shutting down"))));
+            return Poll::Ready(Some(Err(ServiceError::Unavailable(
+                "server is shutting down".into(),
+            )
+            .into())));
         }
         loop {
             match &mut this.state {
