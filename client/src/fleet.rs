@@ -176,7 +176,10 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, String> {
         })
         .collect();
     let server_syntheses_total = match &o.metrics_url {
-        Some(u) => Some(metric(u, "dsas_syntheses_total")?),
+        Some(u) => Some(
+            dsas_proto::metrics::fetch(u, "dsas_syntheses_total")
+                .map_err(|e| format!("--metrics {e}"))?,
+        ),
         None => None,
     };
     let report = FleetReport {
@@ -287,36 +290,6 @@ fn client(
         stepping_started: Some(started),
         stepping_ended: Some(ended),
     }
-}
-
-/// The value of an unlabelled counter or gauge `name` from a Prometheus text endpoint (plain HTTP).
-pub fn metric(url: &str, name: &str) -> Result<f64, String> {
-    use std::io::{Read, Write};
-    let rest = url
-        .strip_prefix("http://")
-        .ok_or_else(|| format!("--metrics {url:?}: expected http://HOST:PORT/metrics"))?;
-    let (host, path) = match rest.find('/') {
-        Some(k) => (&rest[..k], &rest[k..]),
-        None => (rest, "/metrics"),
-    };
-    let mut s = std::net::TcpStream::connect(host).map_err(|e| format!("{url}: {e}"))?;
-    s.set_read_timeout(Some(std::time::Duration::from_secs(5)))
-        .map_err(|e| e.to_string())?;
-    write!(
-        s,
-        "GET {path} HTTP/1.0\r\nHost: {host}\r\nConnection: close\r\n\r\n"
-    )
-    .map_err(|e| format!("{url}: {e}"))?;
-    let mut body = String::new();
-    s.read_to_string(&mut body)
-        .map_err(|e| format!("{url}: {e}"))?;
-    body.lines()
-        .filter(|l| !l.starts_with('#'))
-        .find_map(|l| {
-            let mut it = l.split_whitespace();
-            (it.next() == Some(name)).then(|| it.next().and_then(|v| v.parse().ok()))?
-        })
-        .ok_or_else(|| format!("{url}: no metric {name}"))
 }
 
 /// The human report.

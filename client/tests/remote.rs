@@ -5,116 +5,24 @@
 //! One test drives the whole sequence so that the ~40 s synthesis of the default gain set runs once.
 //! `dsas-server` must be built next to `dsas` (`cargo build --workspace --all-targets` does it).
 
-use std::io::{BufRead, BufReader};
-use std::net::{SocketAddr, TcpListener};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::net::TcpListener;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use dsas_client::fleet::metric;
 use dsas_client::remote::{Remote, RemoteConfig};
 use dsas_client::sim::Controller;
 use dsas_control::LawInput;
+use dsas_testkit::ServerProcess;
 
 const DSAS: &str = env!("CARGO_BIN_EXE_dsas");
 
-fn server_bin() -> PathBuf {
-    let p = Path::new(DSAS).with_file_name("dsas-server");
-    assert!(
-        p.exists(),
-        "{} is missing: build the workspace first (cargo build --workspace --all-targets)",
-        p.display()
-    );
-    p
-}
-
-struct Server {
-    child: Child,
-    addr: SocketAddr,
-    metrics: SocketAddr,
-}
-
-impl Server {
-    /// Start on `listen` (e.g. 127.0.0.1:0) with `store`; wait for both "listening" lines.
-    fn start(listen: &str, store: &Path, log: &Path) -> Server {
-        let mut child = Command::new(server_bin())
-            .args([
-                "--listen",
-                listen,
-                "--metrics-listen",
-                "127.0.0.1:0",
-                "--store",
-            ])
-            .arg(store)
-            .env_remove("DSAS_AUTH_TOKEN")
-            .env("RUST_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(log).expect("log file"))
-            .spawn()
-            .expect("spawn dsas-server");
-        let mut lines = BufReader::new(child.stdout.take().expect("stdout")).lines();
-        let (mut addr, mut metrics) = (None, None);
-        while addr.is_none() || metrics.is_none() {
-            let line = lines
-                .next()
-                .unwrap_or_else(|| {
-                    panic!(
-                        "dsas-server exited early; log:\n{}",
-                        std::fs::read_to_string(log).unwrap_or_default()
-                    )
-                })
-                .expect("stdout line");
-            if let Some(a) = line.strip_prefix("dsas-server listening on ") {
-                addr = Some(a.trim().parse().expect("address"));
-            } else if let Some(m) = line.strip_prefix("dsas-server metrics on http://") {
-                metrics = Some(
-                    m.trim()
-                        .trim_end_matches("/metrics")
-                        .parse()
-                        .expect("address"),
-                );
-            }
-        }
-        Server {
-            child,
-            addr: addr.unwrap(),
-            metrics: metrics.unwrap(),
-        }
-    }
-
-    fn url(&self) -> String {
-        format!("http://{}", self.addr)
-    }
-
-    fn metric(&self, name: &str) -> f64 {
-        metric(&format!("http://{}/metrics", self.metrics), name).expect("metric")
-    }
-
-    fn kill(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-
-    /// SIGTERM and wait for exit 0 (graceful: the store is flushed and closed).
-    fn stop(mut self) {
-        let pid = self.child.id().to_string();
-        let ok = Command::new("kill")
-            .args(["-TERM", &pid])
-            .status()
-            .expect("kill")
-            .success();
-        assert!(ok);
-        let st = self.child.wait().expect("wait");
-        assert!(st.success(), "dsas-server exit status {st}");
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// The real `dsas-server` on `store` (metrics on), from the test kit.
+fn start_server(store: &Path) -> ServerProcess {
+    ServerProcess::builder()
+        .store(store)
+        .start()
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn dsas(args: &[&str]) -> Output {
@@ -167,7 +75,7 @@ fn trace(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
 fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
     let tmp = tempfile::tempdir().unwrap();
     let store = tmp.path().join("store");
-    let mut server = Server::start("127.0.0.1:0", &store, &tmp.path().join("server-1.log"));
+    let mut server = start_server(&store);
     let url = server.url();
 
     // 1. The server's gain set, and a remote run equal to a local run with the same gain set.
@@ -246,7 +154,7 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
         "--duration",
         "2",
         "--metrics",
-        &format!("http://{}/metrics", server.metrics),
+        &server.metrics_url().expect("metrics on"),
         "--json",
     ]);
     let f: serde_json::Value = serde_json::from_slice(&out.stdout).expect("fleet json");
@@ -284,10 +192,11 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
         .spawn()
         .expect("spawn dsas run");
     std::thread::sleep(Duration::from_millis(1200));
-    let port_addr = server.addr.to_string();
     server.kill();
     std::thread::sleep(Duration::from_millis(800));
-    let server2 = Server::start(&port_addr, &store, &tmp.path().join("server-2.log"));
+    // A new process on the same port and store.
+    server.restart().expect("restart");
+    let server2 = server;
     let t0 = Instant::now();
     let st = child.wait().expect("wait dsas run");
     let mut err = String::new();
@@ -322,7 +231,8 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
     );
     assert_eq!(server2.metric("dsas_syntheses_total"), 0.0);
     assert_eq!(server2.metric("dsas_gain_cache_hits_total"), 1.0);
-    server2.stop();
+    let st = server2.terminate();
+    assert!(st.success(), "dsas-server exit status {st}");
 
     // 4. `dsas demo` on that store: the gain sets come from it, the three tests run through Step.
     let demo_dir = tmp.path().join("demo");

@@ -8,6 +8,7 @@
 //!   request side applies the paper's defaults to unset fields (see the table below).
 //! - [`gain_set_id`]: the one derivation of a problem's gain-set id (the store's key, the wire's
 //!   `GainSet.id`, the client's cache name).
+//! - [`metrics`]: reading the server's Prometheus endpoint (`/metrics`), its other interface.
 //! - [`bench::v1`]: the benchmark's echo service `dsas.bench.v1.StepEcho` (client and server).
 //! - [`FILE_DESCRIPTOR_SET`]: the encoded `google.protobuf.FileDescriptorSet` of `dsas/v1/*.proto`,
 //!   for gRPC server reflection and for schema checks (proto3 JSON names).
@@ -29,6 +30,7 @@
 //! | `&v1::StepResponse` | `LawOutput` | `TryFrom` ([`StepDecodeError`]) |
 
 mod gain_set;
+pub mod metrics;
 mod problem;
 mod step;
 

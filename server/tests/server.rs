@@ -5,7 +5,8 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::{
-    cheap_request, step_req, store_with_cheap_gain_set, temp_dir, template_store, Opts, Server, BIN,
+    bin, cheap_request, start, step_req, store_with_cheap_gain_set, temp_dir, template_store, Grpc,
+    Opts,
 };
 use dsas_control::PdcLaw;
 use dsas_proto::v1 as pb;
@@ -27,7 +28,7 @@ fn bad_mass_request() -> pb::SynthesizeRequest {
 async fn thirty_two_concurrent_synthesize_calls_run_one_synthesis_and_survive_sigkill() {
     let tmp = temp_dir();
     let store = tmp.path().join("store");
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     server.wait_serving().await;
     let client = server.client().await;
 
@@ -56,8 +57,9 @@ async fn thirty_two_concurrent_synthesize_calls_run_one_synthesis_and_survive_si
     assert_eq!(server.metric("dsas_synthesize_requests_total"), 32.0);
 
     // SIGKILL right after the acknowledged synthesis, restart on the same store.
+    let mut server = server;
     server.kill();
-    let server = Server::start(&store, Opts::default());
+    server.restart().expect("restart on the same store");
     server.wait_serving().await;
     let mut client = server.client().await;
     let t1 = Instant::now();
@@ -93,7 +95,7 @@ async fn thirty_two_concurrent_synthesize_calls_run_one_synthesis_and_survive_si
 async fn bad_request_is_invalid_argument_naming_the_field() {
     let tmp = temp_dir();
     let store = tmp.path().join("store");
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     server.wait_serving().await;
     let mut c = server.client().await;
 
@@ -155,7 +157,7 @@ async fn bad_request_is_invalid_argument_naming_the_field() {
 async fn unknown_gain_set_id_is_not_found() {
     let tmp = temp_dir();
     let store = tmp.path().join("store");
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     server.wait_serving().await;
     let mut c = server.client().await;
     let unknown = "0".repeat(64);
@@ -182,7 +184,7 @@ async fn unknown_gain_set_id_is_not_found() {
 async fn step_first_message_without_gain_set_id_is_invalid_argument() {
     let tmp = temp_dir();
     let store = tmp.path().join("store");
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     server.wait_serving().await;
     let mut c = server.client().await;
     let mut out = c
@@ -208,7 +210,7 @@ async fn step_first_message_without_gain_set_id_is_invalid_argument() {
 #[tokio::test]
 async fn step_answers_two_messages_with_the_law_of_the_gain_set() {
     let (_tmp, store, id) = store_with_cheap_gain_set();
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     server.wait_serving().await;
     let mut c = server.client().await;
 
@@ -259,7 +261,7 @@ async fn step_answers_two_messages_with_the_law_of_the_gain_set() {
 #[tokio::test]
 async fn step_with_nan_gives_a_fault_and_the_stream_continues() {
     let (_tmp, store, id) = store_with_cheap_gain_set();
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     server.wait_serving().await;
     let mut c = server.client().await;
 
@@ -308,7 +310,7 @@ async fn step_with_nan_gives_a_fault_and_the_stream_continues() {
 async fn auth_token_is_required_when_set_and_health_is_exempt() {
     let tmp = temp_dir();
     let store = tmp.path().join("store");
-    let server = Server::start(
+    let server = start(
         &store,
         Opts {
             metrics: false,
@@ -362,27 +364,27 @@ async fn health_is_not_serving_until_the_store_is_open_and_healthcheck_exits_0_o
     let store = tmp.path().join("store");
     // Hold the store's lock so that the server cannot open it yet.
     let held = dsas_gain_store::GainStore::open(&store).unwrap();
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     assert_eq!(server.health().await.unwrap(), ServingStatus::NotServing);
     let hc = |addr: String| {
-        std::process::Command::new(BIN)
+        std::process::Command::new(bin())
             .args(["healthcheck", "--addr", &addr])
             .output()
             .unwrap()
     };
-    let out = hc(server.addr.to_string());
+    let out = hc(server.addr().to_string());
     assert_eq!(out.status.code(), Some(1), "NOT_SERVING exits 1");
 
     drop(held);
     server.wait_serving().await;
-    let out = hc(server.addr.to_string());
+    let out = hc(server.addr().to_string());
     assert!(out.status.success(), "{out:?}");
     assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "Serving");
     let out = hc(server.url());
     assert!(out.status.success(), "a URL works too");
 
     // SIGTERM: graceful exit 0; then nothing answers and the healthcheck exits 1.
-    let addr = server.addr.to_string();
+    let addr = server.addr().to_string();
     let st = server.terminate();
     assert!(st.success(), "{st}");
     assert_eq!(hc(addr).status.code(), Some(1));
@@ -391,7 +393,7 @@ async fn health_is_not_serving_until_the_store_is_open_and_healthcheck_exits_0_o
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sigterm_ends_open_step_streams_and_exits_zero() {
     let (_tmp, store, id) = store_with_cheap_gain_set();
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     server.wait_serving().await;
     let mut c = server.client().await;
     let (tx, rx) = tokio::sync::mpsc::channel(1);
@@ -430,7 +432,7 @@ async fn sigterm_ends_open_step_streams_and_exits_zero() {
 async fn infeasible_design_is_failed_precondition_and_never_cached() {
     let tmp = temp_dir();
     let store = tmp.path().join("store");
-    let server = Server::start(&store, Opts::default());
+    let server = start(&store, Opts::default());
     server.wait_serving().await;
     let mut c = server.client().await;
     let mut req = cheap_request();
@@ -491,7 +493,7 @@ async fn tls_serves_grpc_and_the_healthcheck_verifies_the_ca() {
         openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial -out server.pem -days 2 -extfile ext.cnf");
     let cert = dir.join("server.pem");
     let key = dir.join("server.key");
-    let server = Server::start(
+    let server = start(
         &dir.join("store"),
         Opts {
             metrics: false,
@@ -504,11 +506,11 @@ async fn tls_serves_grpc_and_the_healthcheck_verifies_the_ca() {
         },
     );
     let hc = |ca: Option<&str>| {
-        let mut cmd = std::process::Command::new(BIN);
+        let mut cmd = std::process::Command::new(bin());
         cmd.args([
             "healthcheck",
             "--addr",
-            &format!("localhost:{}", server.addr.port()),
+            &format!("localhost:{}", server.addr().port()),
         ]);
         if let Some(ca) = ca {
             cmd.args(["--tls-ca", ca]);
@@ -534,7 +536,7 @@ async fn tls_serves_grpc_and_the_healthcheck_verifies_the_ca() {
         .domain_name("localhost");
     let channel = tonic::transport::Endpoint::from_shared(format!(
         "https://127.0.0.1:{}",
-        server.addr.port()
+        server.addr().port()
     ))
     .unwrap()
     .tls_config(tls)
@@ -551,7 +553,7 @@ async fn tls_serves_grpc_and_the_healthcheck_verifies_the_ca() {
 async fn limits_give_resource_exhausted() {
     let tmp = temp_dir();
     let store = tmp.path().join("store");
-    let server = Server::start(
+    let server = start(
         &store,
         Opts {
             metrics: true,
@@ -607,7 +609,7 @@ async fn reflection_v1_lists_the_services() {
 
     let tmp = temp_dir();
     let store = tmp.path().join("store");
-    let server = Server::start(
+    let server = start(
         &store,
         Opts {
             metrics: false,
@@ -652,7 +654,7 @@ fn grpcurl_end_to_end() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = std::process::Command::new("bash")
         .arg(root.join("tests/grpcurl/e2e.sh"))
-        .env("DSAS_SERVER_BIN", BIN)
+        .env("DSAS_SERVER_BIN", bin())
         .env("DSAS_E2E_STORE", template_store())
         .output()
         .expect("run e2e.sh");

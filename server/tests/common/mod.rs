@@ -1,30 +1,20 @@
-//! Helpers for the integration tests: start the real `dsas-server` binary on 127.0.0.1:0 with a temp
-//! store, talk to it over gRPC and /metrics, and share one synthesised store between tests.
+//! Helpers for the integration tests: the real `dsas-server` binary on 127.0.0.1:0 (started by
+//! `dsas-testkit`), gRPC and health on it, and one synthesised store shared between tests.
 #![allow(dead_code)]
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use dsas_proto::v1 as pb;
 use dsas_proto::v1::shared_control_client::SharedControlClient;
+use dsas_testkit::ServerProcess;
 use tonic::transport::Channel;
 use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
 
-pub const BIN: &str = env!("CARGO_BIN_EXE_dsas-server");
-
-/// A running `dsas-server` child. Dropping it SIGKILLs the process.
-pub struct Server {
-    pub child: Child,
-    pub addr: SocketAddr,
-    pub metrics: Option<SocketAddr>,
-    pub store: PathBuf,
-    pub log: PathBuf,
-}
+/// The real `dsas-server`, started by the test kit.
+pub type Server = ServerProcess;
 
 pub struct Opts<'a> {
     pub metrics: bool,
@@ -40,81 +30,38 @@ impl Default for Opts<'_> {
     }
 }
 
-impl Server {
-    /// Start on `store` and wait for the "listening on" line (and the metrics line).
-    pub fn start(store: &Path, opts: Opts<'_>) -> Server {
-        let log = store.with_extension(format!("log.{}", rand_suffix()));
-        let mut cmd = Command::new(BIN);
-        cmd.args(["--listen", "127.0.0.1:0", "--store"])
-            .arg(store)
-            .args([
-                "--metrics-listen",
-                if opts.metrics { "127.0.0.1:0" } else { "off" },
-            ])
-            .args(opts.extra)
-            .env_remove("DSAS_AUTH_TOKEN")
-            .env("RUST_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(std::fs::File::create(&log).expect("log file"));
-        let mut child = cmd.spawn().expect("spawn dsas-server");
-        let stdout = child.stdout.take().expect("stdout");
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        let deadline = Instant::now() + Duration::from_secs(30);
-        let mut addr = None;
-        let mut metrics = None;
-        while addr.is_none() || (opts.metrics && metrics.is_none()) {
-            let left = deadline.saturating_duration_since(Instant::now());
-            let line = match rx.recv_timeout(left) {
-                Ok(l) => l,
-                Err(_) => {
-                    let _ = child.kill();
-                    panic!(
-                        "dsas-server printed no listening line; log:\n{}",
-                        std::fs::read_to_string(&log).unwrap_or_default()
-                    );
-                }
-            };
-            if let Some(a) = line.strip_prefix("dsas-server listening on ") {
-                addr = Some(a.trim().parse().expect("address"));
-            } else if let Some(m) = line.strip_prefix("dsas-server metrics on http://") {
-                metrics = Some(
-                    m.trim()
-                        .trim_end_matches("/metrics")
-                        .parse()
-                        .expect("metrics address"),
-                );
-            }
-        }
-        Server {
-            child,
-            addr: addr.unwrap(),
-            metrics,
-            store: store.to_path_buf(),
-            log,
-        }
-    }
+/// Start on `store` and wait for the "listening on" line (and the metrics line).
+pub fn start(store: &Path, opts: Opts<'_>) -> Server {
+    ServerProcess::builder()
+        .store(store)
+        .metrics(opts.metrics)
+        .args(opts.extra)
+        .start()
+        .unwrap_or_else(|e| panic!("{e}"))
+}
 
-    pub fn url(&self) -> String {
-        format!("http://{}", self.addr)
-    }
+/// The `dsas-server` executable (for its subcommands and scripts).
+pub fn bin() -> PathBuf {
+    dsas_testkit::find_binary().unwrap_or_else(|e| panic!("{e}"))
+}
 
-    pub async fn client(&self) -> SharedControlClient<Channel> {
+/// gRPC and health on a [`Server`].
+pub trait Grpc {
+    async fn client(&self) -> SharedControlClient<Channel>;
+    async fn health(&self) -> Result<ServingStatus, tonic::Status>;
+    /// Wait until health reports SERVING.
+    async fn wait_serving(&self);
+}
+
+impl Grpc for Server {
+    async fn client(&self) -> SharedControlClient<Channel> {
         SharedControlClient::connect(self.url())
             .await
             .expect("connect")
             .max_decoding_message_size(64 << 20)
     }
 
-    pub async fn health(&self) -> Result<ServingStatus, tonic::Status> {
+    async fn health(&self) -> Result<ServingStatus, tonic::Status> {
         let channel = tonic::transport::Endpoint::from_shared(self.url())
             .expect("url")
             .connect()
@@ -129,8 +76,7 @@ impl Server {
         Ok(r.into_inner().status())
     }
 
-    /// Wait until health reports SERVING.
-    pub async fn wait_serving(&self) {
+    async fn wait_serving(&self) {
         let deadline = Instant::now() + Duration::from_secs(30);
         loop {
             if let Ok(ServingStatus::Serving) = self.health().await {
@@ -144,84 +90,6 @@ impl Server {
             tokio::time::sleep(Duration::from_millis(25)).await;
         }
     }
-
-    pub fn log_text(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-
-    /// The /metrics text.
-    pub fn metrics_text(&self) -> String {
-        let addr = self.metrics.expect("metrics enabled");
-        let mut s = TcpStream::connect(addr).expect("metrics connect");
-        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-        write!(
-            s,
-            "GET /metrics HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
-        )
-        .unwrap();
-        let mut out = String::new();
-        s.read_to_string(&mut out).unwrap();
-        assert!(out.starts_with("HTTP/1.1 200"), "{out}");
-        out
-    }
-
-    /// A metric sample without labels, e.g. `dsas_syntheses_total`.
-    pub fn metric(&self, name: &str) -> f64 {
-        let text = self.metrics_text();
-        text.lines()
-            .find_map(|l| {
-                let (k, v) = l.split_once(' ')?;
-                (k == name).then(|| v.trim().parse().ok()).flatten()
-            })
-            .unwrap_or_else(|| panic!("{name} not in\n{text}"))
-    }
-
-    /// SIGTERM; wait for the exit status.
-    pub fn terminate(mut self) -> std::process::ExitStatus {
-        let st = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status()
-            .expect("kill");
-        assert!(st.success());
-        self.wait_exit(Duration::from_secs(30))
-    }
-
-    pub fn wait_exit(&mut self, limit: Duration) -> std::process::ExitStatus {
-        let deadline = Instant::now() + limit;
-        loop {
-            if let Some(st) = self.child.try_wait().expect("wait") {
-                return st;
-            }
-            if Instant::now() > deadline {
-                let _ = self.child.kill();
-                panic!("dsas-server did not exit; log:\n{}", self.log_text());
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-
-    /// SIGKILL and reap.
-    pub fn kill(mut self) {
-        self.child.kill().expect("SIGKILL");
-        let _ = self.child.wait();
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn rand_suffix() -> String {
-    use std::sync::atomic::{AtomicU32, Ordering};
-    static N: AtomicU32 = AtomicU32::new(0);
-    format!(
-        "{}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::Relaxed)
-    )
 }
 
 /// The cheap design: one tau_1 candidate (two SDP solves), everything else the paper's.
@@ -258,7 +126,7 @@ fn template() -> &'static Template {
         std::thread::spawn(|| {
             // Lives as long as the test process (statics are not dropped): kept under target/tmp.
             let store = temp_dir().keep().join("template-store");
-            let server = Server::start(&store, Opts::default());
+            let server = start(&store, Opts::default());
             let rt = tokio::runtime::Builder::new_current_thread()
                 .enable_all()
                 .build()
