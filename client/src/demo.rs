@@ -3,38 +3,50 @@
 //! paper's three tests driven through the server's `Step` stream, with plots and summaries written out.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
-use crate::remote::{Paced, Remote, RemoteConfig};
+use crate::error::ClientError;
+use crate::flow::{run_all, ControlSource, Plan, Provenance};
+use crate::remote::RemoteConfig;
 use crate::report::Summary;
-use crate::run::{describe, run_scenario, Output};
+use crate::run::Output;
 use crate::scenario::{self, Options, ScenarioKind};
-use crate::sim::Controller;
 
+/// What `dsas demo` runs.
 #[derive(Debug, Clone)]
 pub struct DemoOptions {
+    /// Output directory.
     pub out: PathBuf,
     /// Keep the gain store here (default: a temporary directory, removed at the end).
     pub store: Option<PathBuf>,
+    /// The scenarios, in order.
     pub scenarios: Vec<ScenarioKind>,
+    /// Their overrides.
     pub scenario_options: Options,
+    /// Draw the plots.
     pub plots: bool,
+    /// Write every N-th step to trace.csv.
     pub trace_every: usize,
+    /// Pace at this multiple of real time.
     pub realtime: Option<f64>,
+    /// No progress or report.
     pub quiet: bool,
 }
 
 /// What the demo did.
+#[derive(Debug, Clone)]
 pub struct DemoResult {
+    /// The in-process server's URL.
     pub server: String,
+    /// Its gain store.
     pub store: PathBuf,
+    /// One summary per scenario, in order.
     pub summaries: Vec<Summary>,
     /// `(scenario, gain-set id, cached)` per scenario, in order.
     pub gain_sets: Vec<(String, String, bool)>,
 }
 
 /// Run the demo. The server stops (and flushes its store) before this returns.
-pub fn run_demo(o: &DemoOptions) -> Result<DemoResult, String> {
+pub fn run_demo(o: &DemoOptions) -> Result<DemoResult, ClientError> {
     let scns = o
         .scenarios
         .iter()
@@ -46,7 +58,7 @@ pub fn run_demo(o: &DemoOptions) -> Result<DemoResult, String> {
             tempfile::Builder::new()
                 .prefix("dsas-demo-store-")
                 .tempdir()
-                .map_err(|e| format!("cannot create a temporary store: {e}"))?,
+                .map_err(|e| ClientError::io("create", &std::env::temp_dir(), e))?,
         ),
     };
     let store = match (&o.store, &tmp) {
@@ -60,11 +72,12 @@ pub fn run_demo(o: &DemoOptions) -> Result<DemoResult, String> {
         .thread_name("dsas-server")
         .enable_all()
         .build()
-        .map_err(|e| format!("cannot start the server runtime: {e}"))?;
+        .map_err(|e| ClientError::Internal(format!("cannot start the server runtime: {e}")))?;
     let listener = rt
         .block_on(tokio::net::TcpListener::bind("127.0.0.1:0"))
-        .map_err(|e| format!("cannot bind 127.0.0.1:0: {e}"))?;
-    let addr = listener.local_addr().map_err(|e| e.to_string())?;
+        .and_then(|l| Ok((l.local_addr()?, l)))
+        .map_err(|e| ClientError::Internal(format!("cannot bind 127.0.0.1:0: {e}")))?;
+    let (addr, listener) = listener;
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let server = rt.spawn(dsas_server::serve(
         dsas_server::Config::with_store(&store),
@@ -82,77 +95,48 @@ pub fn run_demo(o: &DemoOptions) -> Result<DemoResult, String> {
         );
     }
 
-    let result = drive(o, &scns, &url);
+    let plan = Plan {
+        source: ControlSource::Remote(RemoteConfig::new(url.clone())),
+        gain_set: None,
+        output: Output {
+            dir: o.out.clone(),
+            trace_every: o.trace_every,
+            plots: o.plots,
+        },
+        realtime: o.realtime,
+        quiet: o.quiet,
+    };
+    let result = run_all(&plan, &scns);
 
     let _ = stop_tx.send(());
     let stopped = rt.block_on(server);
     rt.shutdown_timeout(std::time::Duration::from_secs(2));
-    let (summaries, gain_sets) = result?;
+    let outcomes = result?;
     match stopped {
         Ok(Ok(())) => {}
-        Ok(Err(e)) => return Err(format!("the in-process server failed: {e}")),
-        Err(e) => return Err(format!("the in-process server panicked: {e}")),
+        Ok(Err(e)) => {
+            return Err(ClientError::Internal(format!(
+                "the in-process server failed: {e}"
+            )))
+        }
+        Err(e) => {
+            return Err(ClientError::Internal(format!(
+                "the in-process server panicked: {e}"
+            )))
+        }
     }
+    let gain_sets = scns
+        .iter()
+        .zip(&outcomes)
+        .map(|(s, r)| {
+            let cached = r.provenance == Provenance::Server { cached: true };
+            (s.name.clone(), r.gain_set_id.clone(), cached)
+        })
+        .collect();
     Ok(DemoResult {
         server: url,
         store,
-        summaries,
+        summaries: outcomes.into_iter().map(|r| r.summary).collect(),
         gain_sets,
     })
-}
-
-type Driven = (Vec<Summary>, Vec<(String, String, bool)>);
-
-fn drive(o: &DemoOptions, scns: &[scenario::Scenario], url: &str) -> Result<Driven, String> {
-    let out = Output {
-        dir: o.out.clone(),
-        trace_every: o.trace_every,
-        plots: o.plots,
-    };
-    let mut summaries = Vec::new();
-    let mut gain_sets = Vec::new();
-    for scn in scns {
-        let mut remote = Remote::new(RemoteConfig::new(url)).map_err(|e| e.to_string())?;
-        let pb = crate::run::spinner(
-            o.quiet,
-            &format!(
-                "{}: Synthesize over gRPC (Theorem 1 on first use)",
-                scn.name
-            ),
-        );
-        let t = Instant::now();
-        let res = remote.synthesize(&scn.problem);
-        pb.finish_and_clear();
-        let (g, cached) = res.map_err(|e| format!("Synthesize for {}: {e}", scn.name))?;
-        if !o.quiet {
-            eprintln!(
-                "gain set {} for {}: {} in {:.1} s",
-                &g.id[..16],
-                scn.name,
-                if cached {
-                    "from the server's store"
-                } else {
-                    "synthesised by the server"
-                },
-                t.elapsed().as_secs_f64()
-            );
-        }
-        gain_sets.push((scn.name.clone(), g.id.clone(), cached));
-        let ctl = remote.controller(&g);
-        let r = match o.realtime {
-            Some(f) => {
-                let mut p = Paced::new(ctl, f);
-                run_scenario(scn, &g, &mut p as &mut dyn Controller, Some(&out), o.quiet)?
-            }
-            None => {
-                let mut ctl = ctl;
-                run_scenario(scn, &g, &mut ctl, Some(&out), o.quiet)?
-            }
-        };
-        if !o.quiet {
-            print!("{}", describe(&r.summary, Some(&out.dir.join(&scn.name))));
-        }
-        summaries.push(r.summary);
-    }
-    Ok((summaries, gain_sets))
 }

@@ -10,6 +10,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::error::{ClientError, Context};
 use crate::remote::{Paced, Remote, RemoteConfig};
 use crate::run::{run_scenario, Output};
 use crate::scenario::{self, Options, ScenarioKind};
@@ -103,16 +104,16 @@ struct Done {
 }
 
 /// Run the fleet; returns its report (client failures are in it, not an `Err`).
-pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, String> {
+pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
     if o.clients == 0 {
-        return Err("--clients must be at least 1".into());
+        return Err(ClientError::usage("--clients must be at least 1"));
     }
     if o.vehicles == 0 {
-        return Err("--vehicles must be at least 1".into());
+        return Err(ClientError::usage("--vehicles must be at least 1"));
     }
     if let Some(f) = o.realtime {
         if !(f.is_finite() && f > 0.0) {
-            return Err("--realtime must be finite and > 0".into());
+            return Err(ClientError::usage("--realtime must be finite and > 0"));
         }
     }
     let base = scenario::build(o.scenario, &o.scenario_options)?;
@@ -140,7 +141,7 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, String> {
                 let done = client(i, scn, cfg, &barrier, realtime, out.as_ref());
                 results.lock().expect("results lock").push(done);
             })
-            .map_err(|e| format!("cannot start a simulator thread: {e}"))?;
+            .map_err(|e| ClientError::Internal(format!("cannot start a simulator thread: {e}")))?;
         threads.push(th);
     }
     for t in threads {
@@ -176,10 +177,9 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, String> {
         })
         .collect();
     let server_syntheses_total = match &o.metrics_url {
-        Some(u) => Some(
-            dsas_proto::metrics::fetch(u, "dsas_syntheses_total")
-                .map_err(|e| format!("--metrics {e}"))?,
-        ),
+        Some(u) => {
+            Some(dsas_proto::metrics::fetch(u, "dsas_syntheses_total").context("--metrics")?)
+        }
         None => None,
     };
     let report = FleetReport {
@@ -235,19 +235,14 @@ fn client(
     };
     let t = Instant::now();
     let got = Remote::new(cfg)
-        .map_err(|e| e.to_string())
-        .and_then(|mut r| {
-            r.synthesize(&scn.problem)
-                .map(|(g, cached)| (r, g, cached))
-                .map_err(|e| e.to_string())
-        });
+        .and_then(|mut r| r.synthesize(&scn.problem).map(|(g, cached)| (r, g, cached)));
     report.synthesize_seconds = t.elapsed().as_secs_f64();
     // Everyone waits here, also a client that failed, so that the barrier always opens.
     barrier.wait();
     let (remote, g, cached) = match got {
         Ok(x) => x,
         Err(e) => {
-            report.error = Some(e);
+            report.error = Some(e.to_string());
             return Done {
                 report,
                 latencies: Vec::new(),
@@ -282,7 +277,7 @@ fn client(
             report.constraints_respected = r.summary.constraints_respected;
             report.wall_seconds = r.summary.wall_seconds;
         }
-        Err(e) => report.error = Some(e),
+        Err(e) => report.error = Some(e.to_string()),
     }
     Done {
         report,

@@ -2,9 +2,14 @@
 //! controller, locally (the PDC law in-process) or through the server's `Step` stream ([`remote`]); fleets of
 //! simulators against one server ([`fleet`]) and the in-process demo ([`demo`]).
 
+#[cfg(feature = "demo")]
 pub mod bench;
+pub mod connect;
+#[cfg(feature = "demo")]
 pub mod demo;
+pub mod error;
 pub mod fleet;
+pub mod flow;
 pub mod remote;
 pub mod report;
 pub mod run;
@@ -12,3 +17,5 @@ pub mod scenario;
 pub mod sim;
 pub mod stats;
 pub mod synth;
+
+pub use error::ClientError;

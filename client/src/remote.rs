@@ -18,10 +18,12 @@ use dsas_proto::v1 as pb;
 use dsas_proto::v1::shared_control_client::SharedControlClient;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
-use tonic::metadata::MetadataValue;
-use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use tonic::metadata::AsciiMetadataValue;
+use tonic::transport::{Channel, Endpoint};
 use tonic::{Code, Request, Status, Streaming};
 
+use crate::connect;
+use crate::error::ClientError;
 use crate::sim::controller::{Controller, Unavailable};
 
 /// How to reach the server and how patient to be.
@@ -59,80 +61,40 @@ impl RemoteConfig {
     }
 }
 
-/// Why a remote call failed.
-#[derive(Debug, thiserror::Error)]
-pub enum RemoteError {
-    #[error("{0}")]
-    Config(String),
-    #[error("cannot reach {url}: {reason}")]
-    Connect { url: String, reason: String },
-    /// The server answered with a status (the gRPC code and message).
-    #[error("{}: {}", .0.code(), .0.message())]
-    Status(Status),
-    #[error("the server's gain set does not decode: {0}")]
-    Decode(String),
-    #[error("timed out after {0:?}")]
-    Timeout(Duration),
-}
-
-impl RemoteError {
-    /// The design is infeasible (FAILED_PRECONDITION).
-    pub fn is_infeasible(&self) -> bool {
-        matches!(self, RemoteError::Status(s) if s.code() == Code::FailedPrecondition)
-    }
-}
-
 /// A connection to one server on its own current-thread runtime.
 pub struct Remote {
     cfg: RemoteConfig,
     endpoint: Endpoint,
-    auth: Option<MetadataValue<tonic::metadata::Ascii>>,
+    auth: Option<AsciiMetadataValue>,
     rt: tokio::runtime::Runtime,
     channel: Option<Channel>,
 }
 
+impl std::fmt::Debug for Remote {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Remote")
+            .field("url", &self.cfg.url)
+            .field("connected", &self.channel.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
 impl Remote {
-    pub fn new(cfg: RemoteConfig) -> Result<Self, RemoteError> {
+    /// A connection to `cfg.url` (made on first use); checks the URL, the TLS files and the token.
+    pub fn new(cfg: RemoteConfig) -> Result<Self, ClientError> {
         let url = cfg.url.trim().to_string();
-        if !(url.starts_with("http://") || url.starts_with("https://")) {
-            return Err(RemoteError::Config(format!(
-                "--server {url:?}: expected http://HOST:PORT or https://HOST:PORT"
-            )));
-        }
-        let mut endpoint = Endpoint::from_shared(url.clone())
-            .map_err(|e| RemoteError::Config(format!("--server {url:?}: {e}")))?
-            .connect_timeout(cfg.connect_timeout)
-            .tcp_nodelay(true);
-        if url.starts_with("https://") {
-            let mut tls = ClientTlsConfig::new();
-            if let Some(ca) = &cfg.tls_ca {
-                let pem = std::fs::read(ca)
-                    .map_err(|e| RemoteError::Config(format!("--tls-ca {}: {e}", ca.display())))?;
-                tls = tls.ca_certificate(Certificate::from_pem(pem));
-            } else {
-                return Err(RemoteError::Config(
-                    "--server https://...: give the server's CA certificate with --tls-ca".into(),
-                ));
-            }
-            if let Some(d) = &cfg.tls_domain {
-                tls = tls.domain_name(d.clone());
-            }
-            endpoint = endpoint
-                .tls_config(tls)
-                .map_err(|e| RemoteError::Config(format!("TLS: {e}")))?;
-        }
-        let auth = match &cfg.auth_token {
-            Some(t) => Some(
-                format!("Bearer {t}")
-                    .parse()
-                    .map_err(|_| RemoteError::Config("--auth-token: not valid ASCII".into()))?,
-            ),
-            None => None,
-        };
+        let endpoint = connect::endpoint(
+            "--server",
+            &url,
+            cfg.tls_ca.as_deref(),
+            cfg.tls_domain.as_deref(),
+            cfg.connect_timeout,
+        )?;
+        let auth = connect::bearer(cfg.auth_token.as_deref())?;
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
-            .map_err(|e| RemoteError::Config(format!("cannot start a runtime: {e}")))?;
+            .map_err(|e| ClientError::Internal(format!("cannot start a runtime: {e}")))?;
         Ok(Self {
             cfg: RemoteConfig { url, ..cfg },
             endpoint,
@@ -142,6 +104,7 @@ impl Remote {
         })
     }
 
+    /// The server's URL.
     pub fn url(&self) -> &str {
         &self.cfg.url
     }
@@ -150,37 +113,21 @@ impl Remote {
     fn within<T>(
         &self,
         timeout: Duration,
-        fut: impl std::future::Future<Output = Result<T, String>>,
-    ) -> Result<T, String> {
-        match self
-            .rt
+        fut: impl std::future::Future<Output = Result<T, ClientError>>,
+    ) -> Result<T, ClientError> {
+        self.rt
             .block_on(async { tokio::time::timeout(timeout, fut).await })
-        {
-            Ok(r) => r,
-            Err(_) => Err(format!("no reply within {timeout:?}")),
-        }
+            .unwrap_or(Err(ClientError::Timeout(timeout)))
     }
 
     fn request<T>(&self, msg: T) -> Request<T> {
-        let mut r = Request::new(msg);
-        if let Some(a) = &self.auth {
-            r.metadata_mut().insert("authorization", a.clone());
-        }
-        r
+        connect::request(msg, self.auth.as_ref())
     }
 
-    fn client(&mut self) -> Result<SharedControlClient<Channel>, RemoteError> {
+    fn client(&mut self) -> Result<SharedControlClient<Channel>, ClientError> {
         if self.channel.is_none() {
-            let ep = self.endpoint.clone();
             let timeout = self.cfg.connect_timeout;
-            let ch = self
-                .rt
-                .block_on(async { tokio::time::timeout(timeout, ep.connect()).await })
-                .map_err(|_| RemoteError::Timeout(timeout))?
-                .map_err(|e| RemoteError::Connect {
-                    url: self.cfg.url.clone(),
-                    reason: transport_reason(&e),
-                })?;
+            let ch = self.within(timeout, connect::connect(&self.endpoint, &self.cfg.url))?;
             self.channel = Some(ch);
         }
         let ch = self.channel.clone().expect("channel just set");
@@ -191,45 +138,38 @@ impl Remote {
 
     /// `Synthesize` the gain set of `problem` (the server's cache or a synthesis there). Returns the gain
     /// set (with the server's id) and whether the server had it stored already.
-    pub fn synthesize(&mut self, problem: &Problem) -> Result<(GainSet, bool), RemoteError> {
+    pub fn synthesize(&mut self, problem: &Problem) -> Result<(GainSet, bool), ClientError> {
         let mut c = self.client()?;
         let req = self.request(pb::SynthesizeRequest::from(problem));
-        let res = self.rt.block_on(c.synthesize(req));
-        let resp = match res {
+        let resp = match self.rt.block_on(c.synthesize(req)) {
             Ok(r) => r.into_inner(),
-            Err(s) => {
-                self.drop_channel_on(&s);
-                return Err(RemoteError::Status(s));
-            }
+            Err(s) => return Err(self.failed(&s)),
         };
-        let g = resp
-            .gain_set
-            .ok_or_else(|| RemoteError::Decode("SynthesizeResponse without gain_set".into()))?;
-        let g = GainSet::try_from(&g).map_err(|e| RemoteError::Decode(e.to_string()))?;
-        Ok((g, resp.cached))
+        let g = resp.gain_set.ok_or_else(|| {
+            ClientError::Protocol("the server's SynthesizeResponse has no gain_set".into())
+        })?;
+        Ok((decode(&g)?, resp.cached))
     }
 
     /// `GetGainSet` by id.
-    pub fn get_gain_set(&mut self, id: &str) -> Result<GainSet, RemoteError> {
+    pub fn get_gain_set(&mut self, id: &str) -> Result<GainSet, ClientError> {
         let mut c = self.client()?;
         let req = self.request(pb::GetGainSetRequest { id: id.to_string() });
-        let g = match self.rt.block_on(c.get_gain_set(req)) {
-            Ok(r) => r.into_inner(),
-            Err(s) => {
-                self.drop_channel_on(&s);
-                return Err(RemoteError::Status(s));
-            }
-        };
-        GainSet::try_from(&g).map_err(|e| RemoteError::Decode(e.to_string()))
+        match self.rt.block_on(c.get_gain_set(req)) {
+            Ok(r) => decode(&r.into_inner()),
+            Err(s) => Err(self.failed(&s)),
+        }
     }
 
-    fn drop_channel_on(&mut self, s: &Status) {
+    /// The error of status `s`; a status that says the connection is gone drops it.
+    fn failed(&mut self, s: &Status) -> ClientError {
         if matches!(
             s.code(),
             Code::Unavailable | Code::Unknown | Code::Internal | Code::Cancelled
         ) {
             self.channel = None;
         }
+        ClientError::from_status(s)
     }
 
     /// The `Step` controller of gain set `g` on this connection.
@@ -246,16 +186,18 @@ impl Remote {
     }
 }
 
-fn transport_reason(e: &tonic::transport::Error) -> String {
-    use std::error::Error as _;
-    let mut s = e.to_string();
-    let mut src = e.source();
-    while let Some(c) = src {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        src = c.source();
+/// The server's gain set as a control gain set.
+fn decode(g: &pb::GainSet) -> Result<GainSet, ClientError> {
+    GainSet::try_from(g)
+        .map_err(|e| ClientError::Protocol(format!("the server's gain set does not decode: {e}")))
+}
+
+/// A status on a Step stream.
+fn stream_status(s: &Status) -> ClientError {
+    ClientError::Remote {
+        code: s.code(),
+        message: s.message().to_string(),
     }
-    s
 }
 
 struct StepStream {
@@ -308,40 +250,43 @@ impl RemoteController {
     }
 
     /// Open a stream and send `first` on it; returns the stream and the first reply.
-    fn open(&mut self, first: pb::StepRequest) -> Result<(StepStream, pb::StepResponse), String> {
-        let mut client = self.remote.client().map_err(|e| e.to_string())?;
+    fn open(
+        &mut self,
+        first: pb::StepRequest,
+    ) -> Result<(StepStream, pb::StepResponse), ClientError> {
+        let mut client = self.remote.client()?;
         let (tx, rx) = mpsc::channel(4);
         let req = self.remote.request(ReceiverStream::new(rx));
         let timeout = self.remote.cfg.connect_timeout + self.remote.cfg.step_timeout;
         let fut = async move {
             tx.send(first)
                 .await
-                .map_err(|_| "stream closed".to_string())?;
+                .map_err(|_| ClientError::Protocol("the stream closed".into()))?;
             let mut inbound = client
                 .step(req)
                 .await
-                .map_err(|s| format!("{}: {}", s.code(), s.message()))?
+                .map_err(|s| stream_status(&s))?
                 .into_inner();
             match inbound.message().await {
                 Ok(Some(r)) => Ok((StepStream { tx, rx: inbound }, r)),
-                Ok(None) => Err("the server ended the stream".to_string()),
-                Err(s) => Err(format!("{}: {}", s.code(), s.message())),
+                Ok(None) => Err(ClientError::Protocol("the server ended the stream".into())),
+                Err(s) => Err(stream_status(&s)),
             }
         };
         self.remote.within(timeout, fut)
     }
 
-    fn exchange(&mut self, req: pb::StepRequest) -> Result<pb::StepResponse, String> {
+    fn exchange(&mut self, req: pb::StepRequest) -> Result<pb::StepResponse, ClientError> {
         let timeout = self.remote.cfg.step_timeout;
         let s = self.stream.as_mut().expect("connected");
         let fut = async {
             s.tx.send(req)
                 .await
-                .map_err(|_| "the stream closed".to_string())?;
+                .map_err(|_| ClientError::Protocol("the stream closed".into()))?;
             match s.rx.message().await {
                 Ok(Some(r)) => Ok(r),
-                Ok(None) => Err("the server ended the stream".to_string()),
-                Err(st) => Err(format!("{}: {}", st.code(), st.message())),
+                Ok(None) => Err(ClientError::Protocol("the server ended the stream".into())),
+                Err(st) => Err(stream_status(&st)),
             }
         };
         self.remote.within(timeout, fut)

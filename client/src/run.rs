@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use dsas_control::GainSet;
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::error::ClientError;
 use crate::report::{plot, summarize, trace, Summary};
 use crate::scenario::Scenario;
 use crate::sim::{self, Controller, Sample};
@@ -57,7 +58,7 @@ pub fn run_scenario(
     controller: &mut dyn Controller,
     out: Option<&Output>,
     quiet: bool,
-) -> Result<RunResult, String> {
+) -> Result<RunResult, ClientError> {
     let steps = (scn.config.duration_s / scn.config.dt_s).round() as u64;
     let pb = progress(steps, &scn.name, quiet);
     let mut trace = Vec::with_capacity(steps as usize);
@@ -72,14 +73,14 @@ pub fn run_scenario(
     let mut files = Vec::new();
     if let Some(o) = out {
         let dir = o.dir.join(&scn.name);
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(&dir).map_err(|e| ClientError::io("create", &dir, e))?;
         let p = dir.join("trace.csv");
-        trace::write_csv(&p, &trace, o.trace_every).map_err(|e| format!("{}: {e}", p.display()))?;
+        trace::write_csv(&p, &trace, o.trace_every).map_err(|e| ClientError::io("write", &p, e))?;
         files.push(p);
         let p = dir.join("summary.json");
-        let json = serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?;
-        std::fs::write(&p, json + "\n").map_err(|e| format!("{}: {e}", p.display()))?;
+        let json = serde_json::to_string_pretty(&summary)
+            .map_err(|e| ClientError::Internal(format!("summary as JSON: {e}")))?;
+        std::fs::write(&p, json + "\n").map_err(|e| ClientError::io("write", &p, e))?;
         files.push(p);
         if o.plots {
             files.extend(plot::plot_scenario(&dir, scn, g, &trace)?);

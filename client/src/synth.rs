@@ -5,43 +5,51 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use dsas_control::params::DriverParams;
-use dsas_control::{ControlError, GainSet, Problem};
+use dsas_control::retarget::same_theorem;
+use dsas_control::{GainSet, Problem};
 
-/// The id the gain store gives `problem`'s gain set.
+use crate::error::ClientError;
+
+/// The id the server gives `problem`'s gain set ([`dsas_proto::gain_set_id`]), in hex.
 pub fn gain_set_id(problem: &Problem) -> String {
     dsas_proto::gain_set_id(problem).to_hex()
 }
 
 /// `dsas_control::synthesize` with the id set.
-pub fn synthesize_with_id(problem: &Problem) -> Result<GainSet, ControlError> {
+pub fn synthesize_with_id(problem: &Problem) -> Result<GainSet, ClientError> {
     let mut g = dsas_control::synthesize(problem)?;
     g.id = gain_set_id(problem);
     Ok(g)
 }
 
-/// Read a JSON file of `T` (camelCase keys, missing fields take their defaults).
-pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T, String> {
+/// Read a JSON file of `T` (camelCase keys, missing fields take their defaults); `what` names it in
+/// errors.
+pub fn read_json<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &'static str,
+) -> Result<T, ClientError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {what} {}: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{what} {}: {e}", path.display()))
+        .map_err(|e| ClientError::io("read", path, e).context(what))?;
+    serde_json::from_str(&text).map_err(|e| ClientError::input(what, path, e))
 }
 
 /// Load a gain set (the JSON of `dsas synth --json`); its id is recomputed from its problem.
-pub fn load_gain_set(path: &Path) -> Result<GainSet, String> {
+pub fn load_gain_set(path: &Path) -> Result<GainSet, ClientError> {
     let mut g: GainSet = read_json(path, "gain set")?;
     if g.gains.rows != 8 || g.gains.cols != 6 || g.lyapunov_p.rows != 6 {
-        return Err(format!(
-            "gain set {}: expected 8 x 6 gains and a 6 x 6 P",
-            path.display()
+        return Err(ClientError::input(
+            "gain set",
+            path,
+            "expected 8 x 6 gains and a 6 x 6 P",
         ));
     }
     let id = gain_set_id(&g.problem);
     if !g.id.is_empty() && g.id != id {
-        return Err(format!(
+        return Err(ClientError::Verification(format!(
             "gain set {}: id {} does not match its problem (expected {id})",
             path.display(),
             g.id
-        ));
+        )));
     }
     g.id = id;
     Ok(g)
@@ -50,8 +58,8 @@ pub fn load_gain_set(path: &Path) -> Result<GainSet, String> {
 /// The same gain set with another driver-activity normalisation (`T_d,max`, `sigma_1..3` of (11)), with
 /// the new problem's id: exactly what a synthesis of that problem returns, without the solve (see
 /// `dsas_control::retarget`). Any other difference is refused.
-pub fn retarget_activity(g: &GainSet, driver: &DriverParams) -> Result<GainSet, String> {
-    let mut out = dsas_control::retarget::with_activity(g, driver).map_err(|e| e.to_string())?;
+pub fn retarget_activity(g: &GainSet, driver: &DriverParams) -> Result<GainSet, ClientError> {
+    let mut out = dsas_control::retarget::with_activity(g, driver)?;
     out.id = gain_set_id(&out.problem);
     Ok(out)
 }
@@ -62,9 +70,13 @@ pub fn cache_path(dir: &Path, problem: &Problem) -> PathBuf {
 }
 
 /// The gain set of `problem`: from the cache directory when present there, else synthesised (and stored
-/// there). A problem that differs from a cached one only in the driver-activity normalisation is
-/// retargeted (see [`retarget_activity`]) rather than solved again.
-pub fn obtain(problem: &Problem, cache: Option<&Path>) -> Result<(GainSet, &'static str), String> {
+/// there). A problem with the same Theorem 1 data as a cached one ([`same_theorem`]: they differ at most
+/// in the driver-activity normalisation) is retargeted (see [`retarget_activity`]) rather than solved
+/// again.
+pub fn obtain(
+    problem: &Problem,
+    cache: Option<&Path>,
+) -> Result<(GainSet, &'static str), ClientError> {
     if let Some(dir) = cache {
         let path = cache_path(dir, problem);
         if path.exists() {
@@ -78,9 +90,7 @@ pub fn obtain(problem: &Problem, cache: Option<&Path>) -> Result<(GainSet, &'sta
                 .filter(|p| p.extension().is_some_and(|e| e == "json"))
             {
                 let Ok(g) = load_gain_set(p) else { continue };
-                let mut same = g.problem.clone();
-                same.driver = problem.driver;
-                if &same == problem {
+                if same_theorem(&g.problem, problem) {
                     if let Ok(r) = retarget_activity(&g, &problem.driver) {
                         store(dir, &r)?;
                         return Ok((r, "cache (activity retargeted)"));
@@ -89,21 +99,23 @@ pub fn obtain(problem: &Problem, cache: Option<&Path>) -> Result<(GainSet, &'sta
             }
         }
     }
-    let g = synthesize_with_id(problem).map_err(|e| e.to_string())?;
+    let g = synthesize_with_id(problem)?;
     if let Some(dir) = cache {
         store(dir, &g)?;
     }
     Ok((g, "synthesised"))
 }
 
-pub fn store(dir: &Path, g: &GainSet) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+/// Write `g` to `dir/<id>.json` (through a temporary file, so a reader never sees half of it).
+pub fn store(dir: &Path, g: &GainSet) -> Result<(), ClientError> {
+    std::fs::create_dir_all(dir).map_err(|e| ClientError::io("create", dir, e))?;
     let path = dir.join(format!("{}.json", g.id));
     let tmp = path.with_extension("json.tmp");
-    let json = serde_json::to_vec_pretty(g).map_err(|e| e.to_string())?;
+    let json = serde_json::to_vec_pretty(g)
+        .map_err(|e| ClientError::Internal(format!("gain set as JSON: {e}")))?;
     std::fs::write(&tmp, json)
         .and_then(|_| std::fs::rename(&tmp, &path))
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+        .map_err(|e| ClientError::io("write", &path, e))
 }
 
 /// The human summary of `dsas synth`.

@@ -25,7 +25,11 @@ pub enum BenchCommand {
 
 /// Run a `dsas bench` subcommand on its own multi-threaded runtime (on a thread of its own, so that
 /// it works whether or not the caller is inside a runtime).
-pub fn run(cmd: BenchCommand) -> Result<(), String> {
+pub fn run(cmd: BenchCommand) -> Result<(), crate::ClientError> {
+    run_inner(cmd).map_err(crate::ClientError::Internal)
+}
+
+fn run_inner(cmd: BenchCommand) -> Result<(), String> {
     std::thread::Builder::new()
         .name("dsas-bench".into())
         .spawn(move || {

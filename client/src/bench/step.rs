@@ -593,7 +593,8 @@ pub async fn measure(args: &StepArgs) -> Result<StepReport, String> {
     };
     let request = match &args.problem {
         Some(p) => {
-            let problem: dsas_control::Problem = crate::synth::read_json(p, "--problem")?;
+            let problem: dsas_control::Problem =
+                crate::synth::read_json(p, "--problem").map_err(|e| e.to_string())?;
             SynthesizeRequest::from(&problem)
         }
         None => SynthesizeRequest::default(),

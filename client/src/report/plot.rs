@@ -11,30 +11,39 @@ use dsas_control::GainSet;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::error::ClientError;
 use crate::scenario::{Scenario, ScenarioKind};
 use crate::sim::Sample;
 
 /// Where the font is looked for when `DSAS_FONT` is unset.
 pub const DEFAULT_FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
 
-static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+/// `None` once the font is registered, else why not.
+static FONT: OnceLock<Option<String>> = OnceLock::new();
 
 /// Register the plot font once; a clear error when it is missing.
-pub fn ensure_font() -> Result<(), String> {
-    FONT.get_or_init(|| {
+pub fn ensure_font() -> Result<(), ClientError> {
+    let failed = FONT.get_or_init(|| {
         let path = std::env::var("DSAS_FONT").unwrap_or_else(|_| DEFAULT_FONT.to_string());
-        let bytes = std::fs::read(&path).map_err(|e| {
-            format!(
-                "plots need a TrueType font and {path} cannot be read ({e}): install Debian's \
-                 fonts-dejavu-core (apt-get install -y fonts-dejavu-core), set DSAS_FONT=/path/to/font.ttf, \
-                 or pass --no-plots"
-            )
-        })?;
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) => {
+                return Some(format!(
+                    "plots need a TrueType font and {path} cannot be read ({e}): install Debian's \
+                     fonts-dejavu-core (apt-get install -y fonts-dejavu-core), set DSAS_FONT=/path/to/font.ttf, \
+                     or pass --no-plots"
+                ))
+            }
+        };
         let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
         plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-            .map_err(|_| format!("{path} is not a usable TrueType/OpenType font"))
-    })
-    .clone()
+            .err()
+            .map(|_| format!("{path} is not a usable TrueType/OpenType font"))
+    });
+    match failed {
+        None => Ok(()),
+        Some(m) => Err(ClientError::Plot(m.clone())),
+    }
 }
 
 const BLUE: RGBColor = RGBColor(31, 119, 180);
@@ -99,8 +108,8 @@ fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     p: &Panel,
     t_range: (f64, f64),
-) -> Result<(), String> {
-    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+) -> Result<(), ClientError> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| ClientError::Plot(x.to_string());
     let (mut lo, mut hi) = p.y_range.unwrap_or_else(|| {
         let vals = p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1));
         let (a, b) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
@@ -176,8 +185,8 @@ fn draw_figure<DB: DrawingBackend>(
     panels: &[Panel],
     cols: usize,
     t_range: (f64, f64),
-) -> Result<(), String> {
-    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+) -> Result<(), ClientError> {
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| ClientError::Plot(x.to_string());
     root.fill(&WHITE).map_err(e)?;
     let root = root.titled(title, ("sans-serif", 20)).map_err(e)?;
     let rows = panels.len().div_ceil(cols);
@@ -195,7 +204,7 @@ fn write_figure(
     panels: &[Panel],
     cols: usize,
     t_range: (f64, f64),
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, ClientError> {
     let rows = panels.len().div_ceil(cols) as u32;
     let size = (560 * cols as u32, 60 + 300 * rows);
     let png = dir.join(format!("{stem}.png"));
@@ -207,7 +216,7 @@ fn write_figure(
         cols,
         t_range,
     )
-    .map_err(|e| format!("{}: {e}", png.display()))?;
+    .map_err(|e| e.context(png.display().to_string()))?;
     draw_figure(
         SVGBackend::new(&svg, size).into_drawing_area(),
         title,
@@ -215,7 +224,7 @@ fn write_figure(
         cols,
         t_range,
     )
-    .map_err(|e| format!("{}: {e}", svg.display()))?;
+    .map_err(|e| e.context(svg.display().to_string()))?;
     Ok(vec![png, svg])
 }
 
@@ -225,7 +234,7 @@ pub fn plot_scenario(
     scn: &Scenario,
     g: &GainSet,
     trace: &[Sample],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, ClientError> {
     ensure_font()?;
     if trace.is_empty() {
         return Ok(vec![]);

@@ -11,6 +11,7 @@ use dsas_control::params::VehicleParams;
 use dsas_control::Problem;
 use serde::Serialize;
 
+use crate::error::ClientError;
 use crate::sim::driver::HumanDriverParams;
 use crate::sim::engine::DEFAULT_DT_S;
 use crate::sim::speed::{RoadSpeed, SpeedProfile};
@@ -125,14 +126,13 @@ pub fn scenario_problem(kind: ScenarioKind) -> Problem {
     p
 }
 
-fn straight(length: f64) -> Result<Road, String> {
+fn straight(length: f64) -> Result<Road, ClientError> {
     Road::from_segments(
         "straight",
         (0.0, 0.0, 0.0),
         &[Segment::Straight { length }],
         0.5,
     )
-    .map_err(|e| e.to_string())
 }
 
 fn base_config(duration: f64, speed: f64, driver: DriverKind) -> SimConfig {
@@ -163,11 +163,13 @@ fn driver_kind(opts: &Options, problem: &Problem, human: HumanDriverParams) -> D
 }
 
 /// Build a scenario.
-pub fn build(kind: ScenarioKind, opts: &Options) -> Result<Scenario, String> {
+pub fn build(kind: ScenarioKind, opts: &Options) -> Result<Scenario, ClientError> {
     let mut problem = scenario_problem(kind);
     if let Some(t) = opts.max_driver_torque_nm {
         if !(t > 0.0 && t.is_finite()) {
-            return Err(format!("--driver-max-torque {t}: must be positive"));
+            return Err(ClientError::usage(format!(
+                "--driver-max-torque {t}: must be positive"
+            )));
         }
         problem.driver.max_torque_nm = t;
     }
@@ -179,13 +181,17 @@ pub fn build(kind: ScenarioKind, opts: &Options) -> Result<Scenario, String> {
     };
     if let Some(dt) = opts.dt_s {
         if !(dt > 0.0 && dt <= 0.01) {
-            return Err(format!("--dt {dt}: the step must be in (0, 0.01] s"));
+            return Err(ClientError::usage(format!(
+                "--dt {dt}: the step must be in (0, 0.01] s"
+            )));
         }
         scn.config.dt_s = dt;
     }
     if let Some(d) = opts.duration_s {
         if d.is_nan() || d <= 0.0 {
-            return Err(format!("--duration {d}: must be positive"));
+            return Err(ClientError::usage(format!(
+                "--duration {d}: must be positive"
+            )));
         }
         scn.config.duration_s = d;
     }
@@ -199,7 +205,7 @@ pub fn build(kind: ScenarioKind, opts: &Options) -> Result<Scenario, String> {
     Ok(scn)
 }
 
-fn wind_gust(opts: &Options, problem: &Problem) -> Result<Scenario, String> {
+fn wind_gust(opts: &Options, problem: &Problem) -> Result<Scenario, ClientError> {
     let v = opts.speed_mps.unwrap_or(15.0);
     let f = opts.wind_n.unwrap_or(1200.0);
     let mut cfg = base_config(
@@ -227,7 +233,7 @@ fn wind_gust(opts: &Options, problem: &Problem) -> Result<Scenario, String> {
     })
 }
 
-fn assistance_levels(opts: &Options, problem: &Problem) -> Result<Scenario, String> {
+fn assistance_levels(opts: &Options, problem: &Problem) -> Result<Scenario, ClientError> {
     let v = opts.speed_mps.unwrap_or(15.0);
     // A left arc (phase 1), a long right arc (phase 2), a left arc (phases 3-4), joined by clothoids;
     // gentle enough (R >= 250 m at 15 m/s) that the automation alone keeps (24).
@@ -278,8 +284,7 @@ fn assistance_levels(opts: &Options, problem: &Problem) -> Result<Scenario, Stri
         },
         Segment::Straight { length: 200.0 },
     ];
-    let road = Road::from_segments("test-2 curves", (0.0, 0.0, 0.0), &segs, 0.5)
-        .map_err(|e| e.to_string())?;
+    let road = Road::from_segments("test-2 curves", (0.0, 0.0, 0.0), &segs, 0.5)?;
     let mut cfg = base_config(
         55.0,
         v,
@@ -310,7 +315,7 @@ fn assistance_levels(opts: &Options, problem: &Problem) -> Result<Scenario, Stri
     })
 }
 
-fn lane_change(opts: &Options, problem: &Problem) -> Result<Scenario, String> {
+fn lane_change(opts: &Options, problem: &Problem) -> Result<Scenario, ClientError> {
     let v = opts.speed_mps.unwrap_or(15.0);
     // The driver's arms deliver at most 8 N m here, less than u_max = 15 N m, so that at mu = 1 the DSAS
     // can hold them; the driver plans a slow lane change, 60 s to 72 s, to the centre of the left lane.
@@ -348,12 +353,12 @@ fn lane_change(opts: &Options, problem: &Problem) -> Result<Scenario, String> {
     })
 }
 
-fn lane_keeping(opts: &Options, problem: &Problem) -> Result<Scenario, String> {
+fn lane_keeping(opts: &Options, problem: &Problem) -> Result<Scenario, ClientError> {
     let path = opts
         .road_file
         .as_ref()
-        .ok_or("lane-keeping needs --road FILE (.csv or .xodr)")?;
-    let road = Road::from_file(path).map_err(|e| e.to_string())?;
+        .ok_or_else(|| ClientError::usage("lane-keeping needs --road FILE (.csv or .xodr)"))?;
+    let road = Road::from_file(path)?;
     let d = &problem.design;
     let v_cap = opts
         .speed_mps
@@ -363,7 +368,9 @@ fn lane_keeping(opts: &Options, problem: &Problem) -> Result<Scenario, String> {
         .lateral_accel_mps2
         .unwrap_or(LANE_KEEPING_LATERAL_ACCEL_MPS2);
     if a_lat.is_nan() || a_lat <= 0.0 {
-        return Err(format!("--lateral-accel {a_lat}: must be positive"));
+        return Err(ClientError::usage(format!(
+            "--lateral-accel {a_lat}: must be positive"
+        )));
     }
     // Keep 1 m/s above the premise range's floor (the regulator undershoots a little when braking into a
     // hairpin): the law zeroes T_c outside the range.

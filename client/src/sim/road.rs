@@ -7,10 +7,11 @@
 //! vehicle's road-relative (Frenet) kinematics is the slope of that heading, `(h_{i+1} - h_i) / ds`, so the
 //! kinematics and the geometry agree exactly. Beyond either end the road continues straight.
 
-use std::fmt;
 use std::path::Path;
 
 use serde::Serialize;
+
+use crate::error::ClientError;
 
 /// One piece of a built-in road.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -66,19 +67,8 @@ pub struct RoadPoint {
     pub heading: f64,
 }
 
-#[derive(Debug)]
-pub struct RoadError(pub String);
-
-impl fmt::Display for RoadError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for RoadError {}
-
-fn err(msg: impl Into<String>) -> RoadError {
-    RoadError(msg.into())
+fn err(msg: impl Into<String>) -> ClientError {
+    ClientError::Road(msg.into())
 }
 
 /// One sample of the reference line and the interval `[s, s_next)` that starts at it.
@@ -153,7 +143,7 @@ impl Road {
         y: Vec<f64>,
         heading: Vec<f64>,
         curvature: Vec<f64>,
-    ) -> Result<Self, RoadError> {
+    ) -> Result<Self, ClientError> {
         let n = s.len();
         if n < 2 {
             return Err(err("a road needs at least two samples"));
@@ -217,7 +207,7 @@ impl Road {
         start: (f64, f64, f64),
         segments: &[Segment],
         ds: f64,
-    ) -> Result<Self, RoadError> {
+    ) -> Result<Self, ClientError> {
         if segments.is_empty() {
             return Err(err("a road needs at least one segment"));
         }
@@ -291,9 +281,8 @@ impl Road {
     }
 
     /// Load a road from `.csv` or `.xodr` (by extension).
-    pub fn from_file(path: &Path) -> Result<Self, RoadError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| err(format!("cannot read road file {}: {e}", path.display())))?;
+    pub fn from_file(path: &Path) -> Result<Self, ClientError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ClientError::io("read", path, e))?;
         let name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -305,17 +294,14 @@ impl Road {
         match ext.as_str() {
             "xodr" => Self::from_xodr(&name, &text),
             "csv" => Self::from_csv(&name, &text),
-            _ => Err(err(format!(
-                "road file {}: expected a .csv or .xodr extension",
-                path.display()
-            ))),
+            _ => Err(err("expected a .csv or .xodr extension")),
         }
-        .map_err(|e| err(format!("{}: {e}", path.display())))
+        .map_err(|e| ClientError::input("road file", path, e))
     }
 
     /// CSV with a header naming the columns: `s, curvature` and optionally `x, y, heading` (all three).
     /// Without positions the line is integrated from the curvature, starting at the origin heading east.
-    pub fn from_csv(name: &str, text: &str) -> Result<Self, RoadError> {
+    pub fn from_csv(name: &str, text: &str) -> Result<Self, ClientError> {
         let mut rdr = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .comment(Some(b'#'))
@@ -342,7 +328,7 @@ impl Road {
         let (mut s, mut k, mut x, mut y, mut h) = (vec![], vec![], vec![], vec![], vec![]);
         for (line, rec) in rdr.records().enumerate() {
             let rec = rec.map_err(|e| err(format!("CSV record {}: {e}", line + 2)))?;
-            let num = |i: usize| -> Result<f64, RoadError> {
+            let num = |i: usize| -> Result<f64, ClientError> {
                 let f = rec.get(i).unwrap_or("");
                 f.parse::<f64>()
                     .map_err(|_| err(format!("CSV line {}: `{f}` is not a number", line + 2)))
@@ -400,7 +386,7 @@ impl Road {
     }
 
     /// The plan view of the first `<road>` of an OpenDRIVE file: `line`, `arc` and `spiral` geometries.
-    pub fn from_xodr(name: &str, text: &str) -> Result<Self, RoadError> {
+    pub fn from_xodr(name: &str, text: &str) -> Result<Self, ClientError> {
         let doc = roxmltree::Document::parse(text).map_err(|e| err(format!("XML: {e}")))?;
         let road = doc
             .descendants()
@@ -410,7 +396,7 @@ impl Road {
             .children()
             .find(|n| n.has_tag_name("planView"))
             .ok_or_else(|| err("<road> has no <planView>"))?;
-        let attr = |n: roxmltree::Node, a: &str| -> Result<f64, RoadError> {
+        let attr = |n: roxmltree::Node, a: &str| -> Result<f64, ClientError> {
             let v = n
                 .attribute(a)
                 .ok_or_else(|| err(format!("<{}> lacks attribute `{a}`", n.tag_name().name())))?;
@@ -806,6 +792,6 @@ mod tests {
     fn xodr_rejects_unknown_geometry() {
         let x = r#"<OpenDRIVE><road><planView><geometry s="0" x="0" y="0" hdg="0" length="10"><poly3 a="0"/></geometry></planView></road></OpenDRIVE>"#;
         let e = Road::from_xodr("p", x).unwrap_err();
-        assert!(e.0.contains("poly3"), "{e}");
+        assert!(e.to_string().contains("poly3"), "{e}");
     }
 }
