@@ -17,6 +17,8 @@ use tonic::transport::server::TcpIncoming;
 use tonic::transport::Server;
 use tonic::{Request, Response, Status, Streaming};
 
+use crate::error::ClientError;
+
 /// What the echo prints on stdout once bound, followed by the address.
 pub const LISTENING: &str = "dsas bench echo listening on";
 
@@ -53,10 +55,11 @@ pub fn typical_reply() -> StepResponse {
 }
 
 /// Decode the `--reply` argument.
-pub fn parse_reply(hex: &str) -> Result<StepResponse, String> {
-    let bytes = hex::decode(hex.trim()).map_err(|e| format!("--reply: {e}"))?;
-    StepResponse::decode(bytes.as_slice())
-        .map_err(|e| format!("--reply: not an encoded dsas.v1.StepResponse: {e}"))
+pub fn parse_reply(hex: &str) -> Result<StepResponse, ClientError> {
+    let bytes = hex::decode(hex.trim()).map_err(|e| ClientError::usage(format!("--reply: {e}")))?;
+    StepResponse::decode(bytes.as_slice()).map_err(|e| {
+        ClientError::usage(format!("--reply: not an encoded dsas.v1.StepResponse: {e}"))
+    })
 }
 
 struct Echo {
@@ -106,18 +109,18 @@ pub async fn serve_echo(
     listener: TcpListener,
     reply: StepResponse,
     shutdown: impl Future<Output = ()> + Send + 'static,
-) -> Result<(), String> {
+) -> Result<(), ClientError> {
     let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
     Server::builder()
         .max_concurrent_streams(1024)
         .add_service(StepEchoServer::new(Echo { reply }))
         .serve_with_incoming_shutdown(incoming, shutdown)
         .await
-        .map_err(|e| format!("echo server: {e}"))
+        .map_err(|e| ClientError::Internal(format!("echo server: {e}")))
 }
 
 /// `dsas bench echo-server`.
-pub async fn run(args: EchoServerArgs) -> Result<(), String> {
+pub async fn run(args: EchoServerArgs) -> Result<(), ClientError> {
     use std::io::Write;
     let reply = match &args.reply {
         Some(hex) => parse_reply(hex)?,
@@ -125,15 +128,15 @@ pub async fn run(args: EchoServerArgs) -> Result<(), String> {
     };
     let listener = TcpListener::bind(args.listen)
         .await
-        .map_err(|e| format!("--listen {}: cannot bind: {e}", args.listen))?;
+        .map_err(|e| ClientError::usage(format!("--listen {}: cannot bind: {e}", args.listen)))?;
     let addr = listener
         .local_addr()
-        .map_err(|e| format!("--listen {}: {e}", args.listen))?;
+        .map_err(|e| ClientError::Internal(format!("--listen {}: {e}", args.listen)))?;
     {
         let mut out = std::io::stdout().lock();
         writeln!(out, "{LISTENING} {addr}")
             .and_then(|()| out.flush())
-            .map_err(|e| format!("stdout: {e}"))?;
+            .map_err(|e| ClientError::Internal(format!("stdout: {e}")))?;
     }
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     if args.exit_on_stdin_eof {
@@ -168,9 +171,10 @@ mod tests {
         let hex = hex::encode(typical_reply().encode_to_vec());
         assert_eq!(parse_reply(&hex).unwrap(), typical_reply());
         assert_eq!(parse_reply(&hex.to_uppercase()).unwrap(), typical_reply());
-        assert!(parse_reply("abc").unwrap_err().contains("Odd number"));
-        assert!(parse_reply("zz").unwrap_err().starts_with("--reply: "));
+        let err = |h: &str| parse_reply(h).unwrap_err().to_string();
+        assert!(err("abc").contains("Odd number"));
+        assert!(err("zz").starts_with("--reply: "));
         // 0x0a announces a length-delimited field 1, but seq (field 1) is a varint.
-        assert!(parse_reply("0a05").unwrap_err().contains("StepResponse"));
+        assert!(err("0a05").contains("StepResponse"));
     }
 }

@@ -4,6 +4,11 @@
 //!   the same run and with the same client code, against a bare tonic echo of the same messages
 //!   ([`echo`], its own process) as the floor; aggregate steps/s; `GetGainSet` latency.
 //! - `dsas bench echo-server` (hidden): that echo.
+//!
+//! Both start child processes through the test kit ([`procs`]), so the module is part of the `demo`
+//! feature.
+
+use crate::error::ClientError;
 
 pub mod echo;
 pub mod procs;
@@ -25,18 +30,14 @@ pub enum BenchCommand {
 
 /// Run a `dsas bench` subcommand on its own multi-threaded runtime (on a thread of its own, so that
 /// it works whether or not the caller is inside a runtime).
-pub fn run(cmd: BenchCommand) -> Result<(), crate::ClientError> {
-    run_inner(cmd).map_err(crate::ClientError::Internal)
-}
-
-fn run_inner(cmd: BenchCommand) -> Result<(), String> {
+pub fn run(cmd: BenchCommand) -> Result<(), ClientError> {
     std::thread::Builder::new()
         .name("dsas-bench".into())
         .spawn(move || {
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .enable_all()
                 .build()
-                .map_err(|e| format!("cannot start the runtime: {e}"))?;
+                .map_err(|e| ClientError::Internal(format!("cannot start the runtime: {e}")))?;
             rt.block_on(async move {
                 match cmd {
                     BenchCommand::Step(a) => step::run(a).await,
@@ -44,7 +45,7 @@ fn run_inner(cmd: BenchCommand) -> Result<(), String> {
                 }
             })
         })
-        .map_err(|e| format!("cannot start the benchmark thread: {e}"))?
+        .map_err(|e| ClientError::Internal(format!("cannot start the benchmark thread: {e}")))?
         .join()
-        .map_err(|_| "the benchmark thread panicked".to_string())?
+        .map_err(|_| ClientError::Internal("the benchmark thread panicked".into()))?
 }
