@@ -1,5 +1,6 @@
-//! Road reference lines: built-in (straights, arcs, clothoids), CSV (`s, x, y, curvature, heading` or
-//! `s, curvature`) and the plan view of an OpenDRIVE `.xodr` file (line, arc, spiral).
+//! Road reference lines: built-in (straights, arcs, clothoids), CSV ([`csv`]: `s, x, y, curvature,
+//! heading` or `s, curvature`) and the plan view of an OpenDRIVE `.xodr` file ([`xodr`]: line, arc,
+//! spiral).
 //!
 //! A road is a table of samples `(s, x, y, heading, curvature)` (heading unwrapped, curvature > 0 a left
 //! turn). Between samples the position is a cubic Hermite curve through the sample positions with the
@@ -12,6 +13,9 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::error::ClientError;
+
+mod csv;
+mod xodr;
 
 /// One piece of a built-in road.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -250,28 +254,9 @@ impl Road {
         let mut ks = vec![kappa(0.0)];
         for w in st.windows(2) {
             let (a, b) = (w[0], w[1]);
-            // Curvature is linear on [a, b]: heading exact, position by Simpson's rule on 8 panels.
+            // Curvature is linear on [a, b].
             let (ka, kb) = (kappa_right(&kappa, a, b), kappa_left(&kappa, a, b));
-            let len = b - a;
-            let head = |sig: f64| h + ka * sig + (kb - ka) * sig * sig / (2.0 * len);
-            let n = 8;
-            let hstep = len / n as f64;
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for j in 0..=n {
-                let wgt = if j == 0 || j == n {
-                    1.0
-                } else if j % 2 == 1 {
-                    4.0
-                } else {
-                    2.0
-                };
-                let hh = head(j as f64 * hstep);
-                sx += wgt * hh.cos();
-                sy += wgt * hh.sin();
-            }
-            x += sx * hstep / 3.0;
-            y += sy * hstep / 3.0;
-            h = head(len);
+            (x, y, h) = advance((x, y, h), ka, kb, b - a);
             xs.push(x);
             ys.push(y);
             hs.push(h);
@@ -297,150 +282,6 @@ impl Road {
             _ => Err(err("expected a .csv or .xodr extension")),
         }
         .map_err(|e| ClientError::input("road file", path, e))
-    }
-
-    /// CSV with a header naming the columns: `s, curvature` and optionally `x, y, heading` (all three).
-    /// Without positions the line is integrated from the curvature, starting at the origin heading east.
-    pub fn from_csv(name: &str, text: &str) -> Result<Self, ClientError> {
-        let mut rdr = csv::ReaderBuilder::new()
-            .trim(csv::Trim::All)
-            .comment(Some(b'#'))
-            .from_reader(text.as_bytes());
-        let headers = rdr
-            .headers()
-            .map_err(|e| err(format!("CSV header: {e}")))?
-            .clone();
-        let col = |n: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(n));
-        let (Some(is), Some(ik)) = (col("s"), col("curvature")) else {
-            return Err(err(
-                "CSV needs columns `s` and `curvature` (and optionally `x`, `y`, `heading`)",
-            ));
-        };
-        let pos = match (col("x"), col("y"), col("heading")) {
-            (Some(a), Some(b), Some(c)) => Some((a, b, c)),
-            (None, None, None) => None,
-            _ => {
-                return Err(err(
-                    "CSV columns `x`, `y`, `heading` come together or not at all",
-                ))
-            }
-        };
-        let (mut s, mut k, mut x, mut y, mut h) = (vec![], vec![], vec![], vec![], vec![]);
-        for (line, rec) in rdr.records().enumerate() {
-            let rec = rec.map_err(|e| err(format!("CSV record {}: {e}", line + 2)))?;
-            let num = |i: usize| -> Result<f64, ClientError> {
-                let f = rec.get(i).unwrap_or("");
-                f.parse::<f64>()
-                    .map_err(|_| err(format!("CSV line {}: `{f}` is not a number", line + 2)))
-            };
-            s.push(num(is)?);
-            k.push(num(ik)?);
-            if let Some((a, b, c)) = pos {
-                x.push(num(a)?);
-                y.push(num(b)?);
-                h.push(num(c)?);
-            }
-        }
-        if pos.is_some() {
-            return Self::from_samples(name, s, x, y, h, k);
-        }
-        // Integrate: curvature linear between rows.
-        let n = s.len();
-        if n < 2 {
-            return Err(err("a road needs at least two samples"));
-        }
-        let (mut xx, mut yy, mut hh) = (0.0, 0.0, 0.0);
-        x.push(0.0);
-        y.push(0.0);
-        h.push(0.0);
-        for i in 1..n {
-            let len = s[i] - s[i - 1];
-            if len.is_nan() || len <= 0.0 {
-                return Err(err("road stations s must be strictly increasing"));
-            }
-            let (ka, kb) = (k[i - 1], k[i]);
-            let head = |sig: f64| hh + ka * sig + (kb - ka) * sig * sig / (2.0 * len);
-            let (mut sx, mut sy) = (0.0, 0.0);
-            let m = 8;
-            let st = len / m as f64;
-            for j in 0..=m {
-                let w = if j == 0 || j == m {
-                    1.0
-                } else if j % 2 == 1 {
-                    4.0
-                } else {
-                    2.0
-                };
-                let a = head(j as f64 * st);
-                sx += w * a.cos();
-                sy += w * a.sin();
-            }
-            xx += sx * st / 3.0;
-            yy += sy * st / 3.0;
-            hh = head(len);
-            x.push(xx);
-            y.push(yy);
-            h.push(hh);
-        }
-        Self::from_samples(name, s, x, y, h, k)
-    }
-
-    /// The plan view of the first `<road>` of an OpenDRIVE file: `line`, `arc` and `spiral` geometries.
-    pub fn from_xodr(name: &str, text: &str) -> Result<Self, ClientError> {
-        let doc = roxmltree::Document::parse(text).map_err(|e| err(format!("XML: {e}")))?;
-        let road = doc
-            .descendants()
-            .find(|n| n.has_tag_name("road"))
-            .ok_or_else(|| err("no <road> element"))?;
-        let plan = road
-            .children()
-            .find(|n| n.has_tag_name("planView"))
-            .ok_or_else(|| err("<road> has no <planView>"))?;
-        let attr = |n: roxmltree::Node, a: &str| -> Result<f64, ClientError> {
-            let v = n
-                .attribute(a)
-                .ok_or_else(|| err(format!("<{}> lacks attribute `{a}`", n.tag_name().name())))?;
-            v.trim().parse::<f64>().map_err(|_| {
-                err(format!(
-                    "<{}> {a}=\"{v}\" is not a number",
-                    n.tag_name().name()
-                ))
-            })
-        };
-        let mut segs = Vec::new();
-        let mut start = None;
-        for g in plan.children().filter(|n| n.has_tag_name("geometry")) {
-            let length = attr(g, "length")?;
-            if start.is_none() {
-                start = Some((attr(g, "x")?, attr(g, "y")?, attr(g, "hdg")?));
-            }
-            let kind = g
-                .children()
-                .find(|n| n.is_element())
-                .ok_or_else(|| err("<geometry> without a shape"))?;
-            let seg = match kind.tag_name().name() {
-                "line" => Segment::Straight { length },
-                "arc" => Segment::Arc {
-                    length,
-                    curvature: attr(kind, "curvature")?,
-                },
-                "spiral" => Segment::Clothoid {
-                    length,
-                    curvature_start: attr(kind, "curvStart")?,
-                    curvature_end: attr(kind, "curvEnd")?,
-                },
-                other => {
-                    return Err(err(format!(
-                        "geometry <{other}> is not supported (line, arc and spiral are)"
-                    )))
-                }
-            };
-            if length > 1e-9 {
-                segs.push(seg);
-            }
-        }
-        let start = start.ok_or_else(|| err("<planView> has no <geometry>"))?;
-        Self::from_segments(name, start, &segs, SAMPLE_SPACING_M)
     }
 
     pub fn name(&self) -> &str {
@@ -658,6 +499,29 @@ impl Road {
     }
 }
 
+/// From the pose `(x, y, heading)`, `len` metres along a curve whose curvature goes linearly from `ka`
+/// to `kb`: the heading exactly, the position by Simpson's rule on 8 panels. The one integrator of the
+/// built-in, OpenDRIVE and curvature-only CSV roads.
+fn advance((x, y, h): (f64, f64, f64), ka: f64, kb: f64, len: f64) -> (f64, f64, f64) {
+    let head = |sig: f64| h + ka * sig + (kb - ka) * sig * sig / (2.0 * len);
+    let n = 8;
+    let step = len / n as f64;
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for j in 0..=n {
+        let w = if j == 0 || j == n {
+            1.0
+        } else if j % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
+        let a = head(j as f64 * step);
+        sx += w * a.cos();
+        sy += w * a.sin();
+    }
+    (x + sx * step / 3.0, y + sy * step / 3.0, head(len))
+}
+
 fn kappa_right(kappa: &impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
     kappa(a + 1e-9 * (b - a))
 }
@@ -698,42 +562,6 @@ mod tests {
                 assert!((lat - off).abs() < 1e-6, "{off} vs {lat}");
             }
         }
-    }
-
-    #[test]
-    fn clothoid_heading_and_csv_round_trip() {
-        let segs = [
-            Segment::Straight { length: 20.0 },
-            Segment::Clothoid {
-                length: 50.0,
-                curvature_start: 0.0,
-                curvature_end: 0.01,
-            },
-            Segment::Arc {
-                length: 30.0,
-                curvature: 0.01,
-            },
-        ];
-        let road = Road::from_segments("c", (1.0, 2.0, 0.3), &segs, 0.5).unwrap();
-        let mut hint = 0;
-        // heading after the clothoid: 0.3 + 0.5 * 0.01 * 50
-        let p = road.point(70.0, &mut hint);
-        assert!((p.heading - (0.3 + 0.25)).abs() < 1e-9);
-        assert!((road.curvature(45.0, &mut hint) - 0.005).abs() < 1e-9);
-        // s, curvature CSV integrates to the same shape (up to the start pose).
-        let mut csv = String::from("s,curvature\n");
-        for i in 0..=200 {
-            let s = i as f64 * 0.5;
-            csv += &format!("{s},{}\n", road.curvature(s, &mut hint));
-        }
-        let r2 = Road::from_csv("c2", &csv).unwrap();
-        let a = road.point(100.0, &mut hint);
-        let b = r2.point(100.0, &mut 0);
-        assert!((b.heading - (a.heading - 0.3)).abs() < 1e-6);
-        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
-        let (dx, dy) = (a.x - 1.0, a.y - 2.0);
-        let (lx, ly) = (c * dx + s * dy, -s * dx + c * dy);
-        assert!((lx - b.x).abs() < 1e-3 && (ly - b.y).abs() < 1e-3);
     }
 
     #[test]
@@ -778,20 +606,5 @@ mod tests {
         assert!(road
             .kinematic_curvature_at(f64::NAN, &mut cursor)
             .is_finite());
-    }
-
-    #[test]
-    fn heading_is_unwrapped() {
-        let csv = "s,x,y,curvature,heading\n0,0,0,0,3.1\n1,-1,0,0,-3.1\n2,-2,0,0,-3.0\n";
-        let r = Road::from_csv("w", csv).unwrap();
-        let p = r.point(1.5, &mut 0);
-        assert!((p.heading - (std::f64::consts::TAU - 3.05)).abs() < 1e-12);
-    }
-
-    #[test]
-    fn xodr_rejects_unknown_geometry() {
-        let x = r#"<OpenDRIVE><road><planView><geometry s="0" x="0" y="0" hdg="0" length="10"><poly3 a="0"/></geometry></planView></road></OpenDRIVE>"#;
-        let e = Road::from_xodr("p", x).unwrap_err();
-        assert!(e.to_string().contains("poly3"), "{e}");
     }
 }
