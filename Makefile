@@ -27,7 +27,9 @@ $(VENV)/.installed: tools/requirements.txt
 demo: deps
 	cargo run --release -q -p dsas-client --bin dsas -- demo --out dsas-out
 
-test: deps
+# The lint step first (formatting, then clippy with every warning an error: the workspace lints of
+# Cargo.toml), then the build and the tests.
+test: deps lint
 	cargo build --workspace --all-targets
 	cargo test --workspace -- --test-threads 2
 	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml

@@ -200,12 +200,14 @@ fn stream_status(s: &Status) -> ClientError {
     }
 }
 
+#[derive(Debug)]
 struct StepStream {
     tx: mpsc::Sender<pb::StepRequest>,
     rx: Streaming<pb::StepResponse>,
 }
 
 /// One simulator's `Step` stream, in lockstep.
+#[derive(Debug)]
 pub struct RemoteController {
     remote: Remote,
     gain_set_id: String,
@@ -348,6 +350,7 @@ impl Controller for RemoteController {
 
 /// Paces a controller at `factor` times wall-clock speed: sample `t` is not sent before
 /// `start + t / factor`. The trace does not depend on it; only when things happen in wall time does.
+#[derive(Debug)]
 pub struct Paced<C> {
     inner: C,
     factor: f64,

@@ -17,6 +17,8 @@ pub struct Output {
     pub plots: bool,
 }
 
+/// What a run produced.
+#[derive(Debug)]
 pub struct RunResult {
     pub summary: Summary,
     pub trace: Vec<Sample>,

@@ -16,6 +16,7 @@ pub struct DriverModel {
 }
 
 impl DriverModel {
+    /// The driver of `driver` steering the vehicle `vehicle`.
     pub fn new(vehicle: &VehicleParams, driver: &DriverParams) -> Self {
         Self {
             vehicle: *vehicle,

@@ -2,11 +2,17 @@
 
 use thiserror::Error;
 
+/// Why a problem cannot be synthesised (or a gain set retargeted).
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum ControlError {
     /// A problem field is out of its domain; `field` is its proto path, e.g. `vehicle.mass_kg`.
     #[error("{field} {message}")]
-    InvalidField { field: String, message: String },
+    InvalidField {
+        /// The field's proto path.
+        field: String,
+        /// What is wrong with its value.
+        message: String,
+    },
 
     /// Theorem 1 has no solution for this design at the requested wind bound.
     #[error(
@@ -14,8 +20,11 @@ pub enum ControlError {
          the largest admissible wind bound is {max_wind_bound_n:.3} N"
     )]
     Infeasible {
+        /// Clarabel's status for the gamma problem.
         solver_status: String,
+        /// The wind bound asked for, N.
         wind_bound_n: f64,
+        /// The largest admissible wind bound over the `tau_1` candidates, N.
         max_wind_bound_n: f64,
     },
 
@@ -29,6 +38,7 @@ pub enum ControlError {
 }
 
 impl ControlError {
+    /// An [`ControlError::InvalidField`] for `field`.
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
         Self::InvalidField {
             field: field.into(),

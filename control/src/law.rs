@@ -21,11 +21,17 @@ pub struct LawInput {
 /// Why the safety stage zeroed the assistance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Fault {
+    /// A state entry is NaN or infinite.
     NonFiniteState,
+    /// `v_x` is NaN or infinite.
     NonFiniteSpeed,
+    /// The driver torque is NaN or infinite.
     NonFiniteDriverTorque,
+    /// `DS` is NaN or infinite.
     NonFiniteDriverState,
+    /// `v_x` is outside the gain set's premise range.
     SpeedOutOfRange,
+    /// `DS` is outside `[0, 1]`.
     DriverStateOutOfRange,
 }
 
@@ -67,14 +73,19 @@ pub struct LawOutput {
     pub u: f64,
     /// `sat(u)`.
     pub u_sat: f64,
+    /// `|u| > u_max`.
     pub saturated: bool,
+    /// The authority `mu(theta_d)` of (9).
     pub mu: f64,
+    /// The driver activity `theta_d` of (11).
     pub theta_d: f64,
+    /// The memberships `eta_i` of (13).
     pub memberships: [f64; R],
     /// `x' P x`.
     pub lyapunov: f64,
     /// `x' P x <= 1`.
     pub in_invariant_set: bool,
+    /// Why the safety stage zeroed `T_c`, if it did.
     pub fault: Option<Fault>,
 }
 
@@ -210,6 +221,7 @@ pub struct PdcLaw {
 }
 
 impl PdcLaw {
+    /// The law of gain set `g` (its gains, `P`, premises and activity parameters), ready to evaluate.
     pub fn from_gain_set(g: &GainSet) -> Self {
         let gains = std::array::from_fn(|i| std::array::from_fn(|j| g.gains.get(i, j)));
         let p = std::array::from_fn(|i| std::array::from_fn(|j| g.lyapunov_p.get(i, j)));

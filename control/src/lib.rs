@@ -17,6 +17,8 @@
 //! | [`law`] | (8), (15), `sat` |
 //! | [`retarget`] | the law-only parameters of (11) |
 
+#![warn(missing_docs)]
+
 pub mod activity;
 pub mod canonical;
 pub mod closed_loop;

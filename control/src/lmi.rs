@@ -13,11 +13,14 @@ use crate::svec::{svec_index, svec_len, svec_scale};
 /// A scalar affine expression `constant + sum coef * x[var]`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Affine {
+    /// The constant term.
     pub constant: f64,
+    /// `(variable, coefficient)` pairs.
     pub terms: Vec<(usize, f64)>,
 }
 
 impl Affine {
+    /// Variable `k` alone.
     pub fn var(k: usize) -> Self {
         Self {
             constant: 0.0,
@@ -25,6 +28,7 @@ impl Affine {
         }
     }
 
+    /// The constant `c`.
     pub fn constant(c: f64) -> Self {
         Self {
             constant: c,
@@ -55,6 +59,7 @@ impl Affine {
         self.terms = out;
     }
 
+    /// Its value at the point `x`.
     pub fn eval(&self, x: &[f64]) -> f64 {
         self.constant + self.terms.iter().map(|&(k, c)| c * x[k]).sum::<f64>()
     }
@@ -63,12 +68,15 @@ impl Affine {
 /// A matrix of [`Affine`] entries, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AffineMatrix {
+    /// Number of rows.
     pub rows: usize,
+    /// Number of columns.
     pub cols: usize,
     entries: Vec<Affine>,
 }
 
 impl AffineMatrix {
+    /// The zero matrix.
     pub fn zeros(rows: usize, cols: usize) -> Self {
         Self {
             rows,
@@ -77,6 +85,7 @@ impl AffineMatrix {
         }
     }
 
+    /// The constant matrix `m`.
     pub fn constant(m: &DMatrix<f64>) -> Self {
         let mut out = Self::zeros(m.nrows(), m.ncols());
         for i in 0..m.nrows() {
@@ -120,6 +129,7 @@ impl AffineMatrix {
         out
     }
 
+    /// Entry `(i, j)`.
     pub fn get(&self, i: usize, j: usize) -> &Affine {
         &self.entries[i * self.cols + j]
     }
@@ -172,18 +182,22 @@ impl AffineMatrix {
         out
     }
 
+    /// `self + other`.
     pub fn add(&self, other: &Self) -> Self {
         self.combine(1.0, other, 1.0)
     }
 
+    /// `self - other`.
     pub fn sub(&self, other: &Self) -> Self {
         self.combine(1.0, other, -1.0)
     }
 
+    /// `a self`.
     pub fn scale(&self, a: f64) -> Self {
         self.combine(a, &Self::zeros(self.rows, self.cols), 0.0)
     }
 
+    /// The transpose.
     pub fn transpose(&self) -> Self {
         let mut out = Self::zeros(self.cols, self.rows);
         for i in 0..self.rows {
@@ -236,6 +250,7 @@ impl AffineMatrix {
         out
     }
 
+    /// Its value at the point `x`.
     pub fn eval(&self, x: &[f64]) -> DMatrix<f64> {
         DMatrix::from_fn(self.rows, self.cols, |i, j| self.get(i, j).eval(x))
     }
@@ -244,14 +259,20 @@ impl AffineMatrix {
 /// Outcome of one Clarabel solve.
 #[derive(Debug, Clone)]
 pub struct ConicSolution {
+    /// Clarabel's status.
     pub status: SolverStatus,
+    /// The primal point.
     pub x: Vec<f64>,
+    /// The objective there.
     pub objective: f64,
+    /// Interior-point iterations.
     pub iterations: u32,
+    /// Solve time, s.
     pub solve_seconds: f64,
 }
 
 impl ConicSolution {
+    /// Clarabel reports `Solved` or `AlmostSolved`.
     pub fn solved(&self) -> bool {
         matches!(
             self.status,
@@ -269,6 +290,7 @@ pub struct ConicBuilder {
 }
 
 impl ConicBuilder {
+    /// No constraints yet over `n_vars` variables.
     pub fn new(n_vars: usize) -> Self {
         Self {
             n_vars,
@@ -288,6 +310,7 @@ impl ConicBuilder {
         self.psd.push(m);
     }
 
+    /// Rows of the assembled constraint matrix.
     pub fn n_rows(&self) -> usize {
         self.nonneg.len() + self.psd.iter().map(|m| svec_len(m.rows)).sum::<usize>()
     }
@@ -369,6 +392,8 @@ extern "C" {
 /// one worker per core, and its workers spin in `sched_yield` between calls, which took about 40 % of
 /// the CPU samples of a synthesis on the 2-core machine (perf, BENCHMARKS.md) and competes with the
 /// concurrent solves of [`crate::synthesis`].
+// The workspace denies unsafe code; this FFI call is the one exception (see the SAFETY note).
+#[allow(unsafe_code)]
 pub fn serial_blas() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     // SAFETY: a plain setter of OpenBLAS's thread count without preconditions. dsas calls BLAS only through

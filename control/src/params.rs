@@ -208,7 +208,10 @@ impl Default for DesignSpec {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "camelCase", default)]
 pub struct Problem {
+    /// The vehicle (Table 1).
     pub vehicle: VehicleParams,
+    /// The driver model and its activity normalisation.
     pub driver: DriverParams,
+    /// What Theorem 1 is asked for.
     pub design: DesignSpec,
 }

@@ -15,13 +15,18 @@ pub const R: usize = 8;
 /// The premise box (23).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Premises {
+    /// Lowest speed, m/s.
     pub v_lo: f64,
+    /// Highest speed, m/s.
     pub v_hi: f64,
+    /// Lowest authority.
     pub mu_lo: f64,
+    /// Highest authority.
     pub mu_hi: f64,
 }
 
 impl Premises {
+    /// The box of a design spec.
     pub fn from_design(d: &DesignSpec) -> Self {
         Self {
             v_lo: d.speed_min_mps,
@@ -63,6 +68,7 @@ impl Premises {
         eta
     }
 
+    /// `(v_x, mu)` lies in the box.
     pub fn contains(&self, v_x: f64, mu: f64) -> bool {
         (self.v_lo..=self.v_hi).contains(&v_x) && (self.mu_lo..=self.mu_hi).contains(&mu)
     }
@@ -71,12 +77,16 @@ impl Premises {
 /// The local models `(A_i, B_i)` of (12): `A_i = A_0 + v_a A_1 + iv_b A_2`, `B_i = mu_c B`.
 #[derive(Debug, Clone)]
 pub struct Vertices {
+    /// The premise box.
     pub premises: Premises,
+    /// `A_i`, the driver-in-the-loop matrix (7) at vertex `i`.
     pub a: [Matrix6<f64>; R],
+    /// `B_i = mu_i B`.
     pub b_u: [Vector6<f64>; R],
 }
 
 impl Vertices {
+    /// The 8 vertex models of a problem.
     pub fn new(vehicle: &VehicleParams, driver: &DriverParams, design: &DesignSpec) -> Self {
         let premises = Premises::from_design(design);
         let [a0, a1, a2] = a_v_affine(vehicle, driver);

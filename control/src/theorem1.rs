@@ -20,6 +20,7 @@ pub enum Objective {
 /// One instance of Theorem 1: the data every LMI is built from, in original coordinates.
 #[derive(Debug, Clone)]
 pub struct Instance {
+    /// The vertex models (12)-(13).
     pub vertices: Vertices,
     /// `B_w` of (2), per newton.
     pub b_w: Vector6<f64>,
@@ -29,7 +30,9 @@ pub struct Instance {
     pub h: Vec<RowVector6<f64>>,
     /// Diagonal state scaling `d`, `x = diag(d) x^`.
     pub d: [f64; 6],
+    /// The input bound `u_max` of (17), N m.
     pub u_max: f64,
+    /// `tau_1` of (19).
     pub tau_1: f64,
     /// Disturbance level `rho` of (14), (19).
     pub rho: f64,
@@ -37,6 +40,7 @@ pub struct Instance {
     pub margin: f64,
     /// The wind normalisation `f` (N): the design bound for [`Objective::Gamma`], `f_ref` for capacity.
     pub wind_n: f64,
+    /// What is optimised.
     pub objective: Objective,
 }
 
@@ -44,15 +48,25 @@ pub struct Instance {
 /// instance's `wind_n`, so `R~ = 1`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Certificate {
+    /// `X = P^-1`.
     pub x: Matrix6<f64>,
+    /// `S_j` of (21).
     pub s: [f64; R],
+    /// `V_i`: `K_i = V_i X^-1` (22).
     pub v: [RowVector6<f64>; R],
+    /// `W_i` of (17) and (21) (ERRATA 1).
     pub w: [RowVector6<f64>; R],
+    /// `X21_j` of (21).
     pub x21: [RowVector6<f64>; R],
+    /// `X22_j` of (21).
     pub x22: [f64; R],
+    /// `X23_j` of (21).
     pub x23: [f64; R],
+    /// `X31_j` of (21).
     pub x31: [RowVector6<f64>; R],
+    /// `X32_j` of (21).
     pub x32: [f64; R],
+    /// `X33_j` of (21).
     pub x33: [f64; R],
     /// `tau_2` (for [`Objective::WindCapacity`]: `sigma`).
     pub tau_2: f64,
@@ -287,6 +301,7 @@ fn build(inst: &Instance) -> (ConicBuilder, Vec<f64>, Layout) {
 /// Result of solving one instance.
 #[derive(Debug, Clone)]
 pub struct Solved {
+    /// The solver's outcome.
     pub solution: ConicSolution,
     /// Present when Clarabel reports `Solved` or `AlmostSolved`.
     pub certificate: Option<Certificate>,

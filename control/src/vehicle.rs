@@ -12,28 +12,46 @@ pub const N_X: usize = 6;
 
 /// Index of each state in `x`.
 pub mod state {
+    /// Lateral speed `v_y`, m/s.
     pub const V_Y: usize = 0;
+    /// Yaw rate `r`, rad/s.
     pub const R: usize = 1;
+    /// Heading error `psi_l`, rad.
     pub const PSI_L: usize = 2;
+    /// Lateral offset at the look-ahead distance `y_l`, m.
     pub const Y_L: usize = 3;
+    /// Road-wheel angle `delta`, rad.
     pub const DELTA: usize = 4;
+    /// Its rate `delta_dot`, rad/s.
     pub const DELTA_DOT: usize = 5;
 }
 
 /// The coefficients of (3) at one speed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coefficients {
+    /// `a11 = -(C_r + C_f) / (M v_x)`.
     pub a11: f64,
+    /// `a12 = -v_x + (l_r C_r - l_f C_f) / (M v_x)`.
     pub a12: f64,
+    /// `a21 = (l_r C_r - l_f C_f) / (I_z v_x)`.
     pub a21: f64,
+    /// `a22 = -(l_r^2 C_r + l_f^2 C_f) / (I_z v_x)`.
     pub a22: f64,
+    /// `b1 = C_f / M`.
     pub b1: f64,
+    /// `b2 = l_f C_f / I_z`.
     pub b2: f64,
+    /// `e1 = 1 / M` (wind).
     pub e1: f64,
+    /// `e2 = l_w / I_z` (wind).
     pub e2: f64,
+    /// `T_s1 = C_f eta_t / (I_s R_s^2 v_x)`.
     pub t_s1: f64,
+    /// `T_s2 = C_f eta_t l_f / (I_s R_s^2 v_x)`.
     pub t_s2: f64,
+    /// `T_s3 = -C_f eta_t / (I_s R_s^2)`.
     pub t_s3: f64,
+    /// `T_s4 = -B_s / I_s`.
     pub t_s4: f64,
     /// Column input gain `rho = 1/(I_s R_s)` of (3) (not the disturbance level of (14)).
     pub rho_s: f64,

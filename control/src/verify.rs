@@ -12,8 +12,9 @@ use crate::polytope::R;
 use crate::theorem1::{Certificate, Instance, Objective};
 use crate::vehicle::b_vector;
 
-/// Grid of the frozen-loop check.
+/// Speeds of the frozen-loop check's grid.
 pub const GRID_SPEEDS: usize = 33;
+/// Authorities `mu` of that grid.
 pub const GRID_MUS: usize = 16;
 
 /// What the verification measured (margins in scaled coordinates; positive is good).
@@ -38,7 +39,9 @@ pub struct Verification {
     pub max_h_x_h: f64,
     /// Largest real part of the eigenvalues of `A_v + B_u K` over the grid (must be < 0).
     pub closed_loop_max_real_eigenvalue: f64,
+    /// Points of the frozen-loop grid.
     pub grid_points: u32,
+    /// Every check passed.
     pub passed: bool,
     /// Empty when passed; otherwise which checks failed.
     pub failures: Vec<String>,

@@ -70,6 +70,8 @@
 //! [`GainStore::remove`] (or [`GainStore::remove_key`]), or a `put` of the
 //! same id replaces it. No input bytes make the crate panic.
 
+#![warn(missing_docs)]
+
 mod error;
 mod record;
 mod store;

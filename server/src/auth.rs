@@ -11,6 +11,15 @@ pub struct BearerAuth {
     token: Option<Arc<[u8]>>,
 }
 
+impl std::fmt::Debug for BearerAuth {
+    /// Whether a token is set, never the token.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BearerAuth")
+            .field("token", &self.token.as_ref().map(|_| "<set>"))
+            .finish()
+    }
+}
+
 impl BearerAuth {
     pub fn new(token: Option<&str>) -> Self {
         Self {

@@ -29,6 +29,7 @@ pub enum StoreState {
 type FlightResult = Result<(Arc<pb::GainSet>, bool), ServiceError>;
 
 /// A gain set resolved for a Step stream.
+#[derive(Debug)]
 pub struct ResolvedLaw {
     pub id: String,
     pub law: PdcLaw,
@@ -46,6 +47,16 @@ pub struct Core {
     /// blocking pool. Bounded by [`HOT_CAPACITY`].
     hot: RwLock<HashMap<GainSetId, Arc<pb::GainSet>>>,
     pub metrics: Arc<Metrics>,
+}
+
+impl std::fmt::Debug for Core {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Core")
+            .field("store", &*self.store.borrow())
+            .field("max_pending", &self.max_pending)
+            .field("synth_slots_free", &self.synth_slots.available_permits())
+            .finish_non_exhaustive()
+    }
 }
 
 /// Gain sets held in memory (about 4.4 kB each encoded); when full the map is emptied and refills from

@@ -12,6 +12,8 @@ use crate::core::{parse_id, Core};
 use crate::error::ServiceError;
 use crate::step::StepStream;
 
+/// The `dsas.v1.SharedControl` service over a [`Core`].
+#[derive(Debug)]
 pub struct SharedControlService {
     core: Arc<Core>,
     step_slots: Arc<Semaphore>,

@@ -83,6 +83,19 @@ pub struct StepStream {
     _active: Active,
 }
 
+impl std::fmt::Debug for StepStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let state = match &self.state {
+            State::Resolving(_) => "resolving",
+            State::Running(_) => "running",
+            State::Done => "done",
+        };
+        f.debug_struct("StepStream")
+            .field("state", &state)
+            .finish_non_exhaustive()
+    }
+}
+
 impl StepStream {
     /// A stream that reads its first message, resolves the gain set it names, then answers every
     /// message. Errors of the first message end the stream with that status (`InvalidArgument`,

@@ -82,6 +82,7 @@ impl StepEcho for Echo {
 }
 
 /// The response stream of one echo call: each request in, the reply with its seq out.
+#[derive(Debug)]
 pub struct EchoStream {
     inbound: Streaming<StepRequest>,
     reply: StepResponse,

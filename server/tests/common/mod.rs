@@ -14,11 +14,11 @@ use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::{health_client::HealthClient, HealthCheckRequest};
 
 /// The real `dsas-server`, started by the test kit.
-pub type Server = ServerProcess;
+pub(crate) type Server = ServerProcess;
 
-pub struct Opts<'a> {
-    pub metrics: bool,
-    pub extra: &'a [&'a str],
+pub(crate) struct Opts<'a> {
+    pub(crate) metrics: bool,
+    pub(crate) extra: &'a [&'a str],
 }
 
 impl Default for Opts<'_> {
@@ -31,7 +31,7 @@ impl Default for Opts<'_> {
 }
 
 /// Start on `store` and wait for the "listening on" line (and the metrics line).
-pub fn start(store: &Path, opts: Opts<'_>) -> Server {
+pub(crate) fn start(store: &Path, opts: Opts<'_>) -> Server {
     ServerProcess::builder()
         .store(store)
         .metrics(opts.metrics)
@@ -41,12 +41,12 @@ pub fn start(store: &Path, opts: Opts<'_>) -> Server {
 }
 
 /// The `dsas-server` executable (for its subcommands and scripts).
-pub fn bin() -> PathBuf {
+pub(crate) fn bin() -> PathBuf {
     dsas_testkit::find_binary().unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// gRPC and health on a [`Server`].
-pub trait Grpc {
+pub(crate) trait Grpc {
     async fn client(&self) -> SharedControlClient<Channel>;
     async fn health(&self) -> Result<ServingStatus, tonic::Status>;
     /// Wait until health reports SERVING.
@@ -93,7 +93,7 @@ impl Grpc for Server {
 }
 
 /// The cheap design: one tau_1 candidate (two SDP solves), everything else the paper's.
-pub fn cheap_request() -> pb::SynthesizeRequest {
+pub(crate) fn cheap_request() -> pb::SynthesizeRequest {
     pb::SynthesizeRequest {
         design: Some(pb::DesignSpec {
             tau_1_candidates: vec![0.5],
@@ -105,7 +105,7 @@ pub fn cheap_request() -> pb::SynthesizeRequest {
 
 /// A fresh temp dir under cargo's target/tmp, removed when the guard drops (declare it before the
 /// `Server`, so that the server is killed first).
-pub fn temp_dir() -> tempfile::TempDir {
+pub(crate) fn temp_dir() -> tempfile::TempDir {
     tempfile::Builder::new()
         .prefix("dsas-server-test-")
         .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
@@ -171,12 +171,12 @@ fn copy_dir(from: &Path, to: &Path) {
 }
 
 /// The template store itself (copy it before serving from it).
-pub fn template_store() -> PathBuf {
+pub(crate) fn template_store() -> PathBuf {
     template().store.clone()
 }
 
 /// A copy of the template store and the id of its gain set.
-pub fn store_with_cheap_gain_set() -> (tempfile::TempDir, PathBuf, String) {
+pub(crate) fn store_with_cheap_gain_set() -> (tempfile::TempDir, PathBuf, String) {
     let t = template();
     let tmp = temp_dir();
     let dst = tmp.path().join("store");
@@ -185,7 +185,7 @@ pub fn store_with_cheap_gain_set() -> (tempfile::TempDir, PathBuf, String) {
 }
 
 /// A Step request for `id` (empty: none) at a benign state.
-pub fn step_req(id: &str, seq: u64, y_l: f64) -> pb::StepRequest {
+pub(crate) fn step_req(id: &str, seq: u64, y_l: f64) -> pb::StepRequest {
     pb::StepRequest {
         gain_set_id: id.to_string(),
         seq,

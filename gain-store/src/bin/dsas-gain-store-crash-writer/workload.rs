@@ -5,20 +5,20 @@
 use dsas_gain_store::GainSetId;
 
 /// Algorithm version string the crash workload derives its ids with.
-pub const ALGORITHM: &str = "dsas-gain-store/crash-writer/1";
+pub(crate) const ALGORITHM: &str = "dsas-gain-store/crash-writer/1";
 
 /// Smallest and largest payload sizes.
-pub const MIN_PAYLOAD: usize = 1024;
-pub const MAX_PAYLOAD: usize = 64 * 1024;
+pub(crate) const MIN_PAYLOAD: usize = 1024;
+pub(crate) const MAX_PAYLOAD: usize = 64 * 1024;
 
 /// Id of record number `index`.
-pub fn id(index: u64) -> GainSetId {
+pub(crate) fn id(index: u64) -> GainSetId {
     GainSetId::derive(ALGORITHM, &index.to_le_bytes())
 }
 
 /// Payload of record number `index`: SplitMix64 output seeded by the index,
 /// between [`MIN_PAYLOAD`] and [`MAX_PAYLOAD`] bytes long.
-pub fn payload(index: u64) -> Vec<u8> {
+pub(crate) fn payload(index: u64) -> Vec<u8> {
     let mut state = index ^ 0x5eed_c0de_d5a5_0001_u64;
     let span = (MAX_PAYLOAD - MIN_PAYLOAD + 1) as u64;
     let len = MIN_PAYLOAD + (splitmix64(&mut state) % span) as usize;
