@@ -74,23 +74,12 @@ impl Road {
 
 #[cfg(test)]
 mod tests {
-    use super::super::Segment;
+    use super::super::tests::straight_clothoid_arc;
     use super::*;
 
     #[test]
     fn clothoid_heading_and_csv_round_trip() {
-        let segs = [
-            Segment::Straight { length: 20.0 },
-            Segment::Clothoid {
-                length: 50.0,
-                curvature_start: 0.0,
-                curvature_end: 0.01,
-            },
-            Segment::Arc {
-                length: 30.0,
-                curvature: 0.01,
-            },
-        ];
+        let segs = straight_clothoid_arc();
         let road = Road::from_segments("c", (1.0, 2.0, 0.3), &segs, 0.5).unwrap();
         let mut hint = 0;
         // heading after the clothoid: 0.3 + 0.5 * 0.01 * 50

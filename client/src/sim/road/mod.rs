@@ -564,9 +564,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn cursor_gives_the_kinematic_curvature() {
-        let segs = [
+    /// A straight, a clothoid into an arc of 100 m radius, the arc: the test roads' start.
+    pub(super) fn straight_clothoid_arc() -> Vec<Segment> {
+        vec![
             Segment::Straight { length: 20.0 },
             Segment::Clothoid {
                 length: 50.0,
@@ -577,8 +577,13 @@ mod tests {
                 length: 30.0,
                 curvature: 0.01,
             },
-            Segment::Straight { length: 10.0 },
-        ];
+        ]
+    }
+
+    #[test]
+    fn cursor_gives_the_kinematic_curvature() {
+        let mut segs = straight_clothoid_arc();
+        segs.push(Segment::Straight { length: 10.0 });
         let road = Road::from_segments("c", (1.0, 2.0, 0.3), &segs, 0.5).unwrap();
         let mut cursor = RoadCursor::default();
         let mut hint = 0;
