@@ -5,6 +5,8 @@ use std::sync::Arc;
 use tonic::service::Interceptor;
 use tonic::{Request, Status};
 
+use crate::error::ServiceError;
+
 /// Checks `authorization: Bearer TOKEN` when a token is configured; passes everything otherwise.
 #[derive(Clone, Default)]
 pub struct BearerAuth {
@@ -51,10 +53,11 @@ impl Interceptor for BearerAuth {
             });
         match given {
             Some(t) if constant_time_eq(t.trim().as_bytes(), expected) => Ok(req),
-            Some(_) => Err(Status::unauthenticated("invalid bearer token")),
-            None => Err(Status::unauthenticated(
-                "missing `authorization: Bearer <token>` metadata",
-            )),
+            Some(_) => Err(ServiceError::Unauthenticated("invalid bearer token".into()).into()),
+            None => Err(ServiceError::Unauthenticated(
+                "missing `authorization: Bearer <token>` metadata".into(),
+            )
+            .into()),
         }
     }
 }

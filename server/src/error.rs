@@ -26,6 +26,9 @@ pub enum ServiceError {
     /// A server limit bit.
     #[error("{0}")]
     Exhausted(String),
+    /// The request lacks the bearer token the server requires, or carries another one.
+    #[error("{0}")]
+    Unauthenticated(String),
     /// The gain store is not open (yet), or the server is shutting down.
     #[error("{0}")]
     Unavailable(String),
@@ -80,6 +83,7 @@ impl ServiceError {
             ServiceError::BadRequest { .. } => Code::InvalidArgument,
             ServiceError::NotFound(_) => Code::NotFound,
             ServiceError::Exhausted(_) => Code::ResourceExhausted,
+            ServiceError::Unauthenticated(_) => Code::Unauthenticated,
             ServiceError::Unavailable(_) => Code::Unavailable,
             ServiceError::Internal(_) => Code::Internal,
         }
