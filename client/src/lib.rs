@@ -1,6 +1,8 @@
 //! dsas-client: the vehicle simulator that drives the paper's scenarios against the shared-steering
-//! controller, locally (the PDC law in-process) or through the server's `Step` stream ([`remote`]); fleets of
-//! simulators against one server ([`fleet`]) and the in-process demo ([`demo`]).
+//! controller, locally (the PDC law in-process) or through the server's `Step` stream ([`remote`], over
+//! [`connect`]); the run flow of `dsas run` and `dsas demo` ([`flow`]); fleets of simulators against one
+//! server ([`fleet`]). With the default `demo` feature: the in-process demo (`demo`) and `dsas bench`
+//! (`bench`). Every failure is a [`ClientError`], and the exit code of `dsas` comes from it.
 
 #[cfg(feature = "demo")]
 pub mod bench;

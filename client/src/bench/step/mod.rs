@@ -1,6 +1,6 @@
 //! `dsas bench step`: lockstep Step round trips (send one request, wait for its reply, send the
 //! next) on N concurrent streams, against the server and against the echo floor in the same run, with
-//! the same client code ([`lockstep`]); then `GetGainSet` latency for a stored gain set. The flags are
+//! the same client code (`lockstep.rs`); then `GetGainSet` latency for a stored gain set. The flags are
 //! in [`args`], the report in [`report`].
 
 mod aggregate;

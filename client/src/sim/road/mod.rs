@@ -1,5 +1,5 @@
-//! Road reference lines: built-in (straights, arcs, clothoids), CSV ([`csv`]: `s, x, y, curvature,
-//! heading` or `s, curvature`) and the plan view of an OpenDRIVE `.xodr` file ([`xodr`]: line, arc,
+//! Road reference lines: built-in (straights, arcs, clothoids), CSV (`csv.rs`: `s, x, y, curvature,
+//! heading` or `s, curvature`) and the plan view of an OpenDRIVE `.xodr` file (`xodr.rs`: line, arc,
 //! spiral).
 //!
 //! A road is a table of samples `(s, x, y, heading, curvature)` (heading unwrapped, curvature > 0 a left
