@@ -21,15 +21,36 @@ pub struct LawInput {
 /// Why the safety stage zeroed the assistance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Fault {
+    /// A state entry is NaN or infinite.
     NonFiniteState,
+    /// `v_x` is NaN or infinite.
     NonFiniteSpeed,
+    /// The driver torque is NaN or infinite.
     NonFiniteDriverTorque,
+    /// `DS` is NaN or infinite.
     NonFiniteDriverState,
+    /// `v_x` is outside the gain set's premise range.
     SpeedOutOfRange,
+    /// `DS` is outside `[0, 1]`.
     DriverStateOutOfRange,
 }
 
 impl Fault {
+    /// Every fault, in declaration order.
+    pub const ALL: [Fault; 6] = [
+        Fault::NonFiniteState,
+        Fault::NonFiniteSpeed,
+        Fault::NonFiniteDriverTorque,
+        Fault::NonFiniteDriverState,
+        Fault::SpeedOutOfRange,
+        Fault::DriverStateOutOfRange,
+    ];
+
+    /// The fault whose [`Fault::as_str`] is `code`.
+    pub fn from_code(code: &str) -> Option<Fault> {
+        Fault::ALL.into_iter().find(|f| f.as_str() == code)
+    }
+
     /// A stable, human-readable code (the `fault` field of `StepResponse`).
     pub fn as_str(self) -> &'static str {
         match self {
@@ -52,14 +73,19 @@ pub struct LawOutput {
     pub u: f64,
     /// `sat(u)`.
     pub u_sat: f64,
+    /// `|u| > u_max`.
     pub saturated: bool,
+    /// The authority `mu(theta_d)` of (9).
     pub mu: f64,
+    /// The driver activity `theta_d` of (11).
     pub theta_d: f64,
+    /// The memberships `eta_i` of (13).
     pub memberships: [f64; R],
     /// `x' P x`.
     pub lyapunov: f64,
     /// `x' P x <= 1`.
     pub in_invariant_set: bool,
+    /// Why the safety stage zeroed `T_c`, if it did.
     pub fault: Option<Fault>,
 }
 
@@ -195,6 +221,7 @@ pub struct PdcLaw {
 }
 
 impl PdcLaw {
+    /// The law of gain set `g` (its gains, `P`, premises and activity parameters), ready to evaluate.
     pub fn from_gain_set(g: &GainSet) -> Self {
         let gains = std::array::from_fn(|i| std::array::from_fn(|j| g.gains.get(i, j)));
         let p = std::array::from_fn(|i| std::array::from_fn(|j| g.lyapunov_p.get(i, j)));
@@ -275,6 +302,20 @@ mod tests {
     use super::*;
     use crate::activity::theta_d;
     use crate::params::DesignSpec;
+
+    #[test]
+    fn fault_codes_are_distinct_and_parse_back() {
+        for f in Fault::ALL {
+            assert_eq!(Fault::from_code(f.as_str()), Some(f));
+            let same = Fault::ALL
+                .iter()
+                .filter(|g| g.as_str() == f.as_str())
+                .count();
+            assert_eq!(same, 1, "{f:?}");
+        }
+        assert_eq!(Fault::from_code("state: missing"), None);
+        assert_eq!(Fault::from_code(""), None);
+    }
     use crate::weighting::mu;
 
     /// A few units in the last place of values of order one (`theta_d = 1 - exp(..)` carries the rounding

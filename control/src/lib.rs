@@ -5,8 +5,9 @@
 //! | module | paper |
 //! | --- | --- |
 //! | [`params`] | Table 1, design data (23)-(24) |
-//! | [`vehicle`] | (1)-(3), (7) |
+//! | [`vehicle`] | (1)-(3) |
 //! | [`driver`] | (4)-(6), sign corrected |
+//! | [`closed_loop`] | (7): the driver in the loop |
 //! | [`activity`] | (11) |
 //! | [`weighting`] | (9) |
 //! | [`polytope`] | (12)-(13), (23) |
@@ -16,11 +17,15 @@
 //! | [`law`] | (8), (15), `sat` |
 //! | [`retarget`] | the law-only parameters of (11) |
 
+#![warn(missing_docs)]
+
 pub mod activity;
 pub mod canonical;
+pub mod closed_loop;
 pub mod driver;
 pub mod error;
 pub mod gainset;
+pub mod id;
 pub mod law;
 pub mod lmi;
 pub mod params;
@@ -36,6 +41,7 @@ pub mod weighting;
 
 pub use error::ControlError;
 pub use gainset::GainSet;
+pub use id::GainSetId;
 pub use law::{LawInput, LawOutput, PdcLaw};
 pub use params::Problem;
 pub use synthesis::{synthesize, ALGORITHM_VERSION};

@@ -26,6 +26,9 @@ pub enum ServiceError {
     /// A server limit bit.
     #[error("{0}")]
     Exhausted(String),
+    /// The request lacks the bearer token the server requires, or carries another one.
+    #[error("{0}")]
+    Unauthenticated(String),
     /// The gain store is not open (yet), or the server is shutting down.
     #[error("{0}")]
     Unavailable(String),
@@ -44,6 +47,16 @@ impl ServiceError {
         ServiceError::BadRequest {
             field: field.into(),
             message: message.into(),
+        }
+    }
+
+    /// A stored record that cannot be served: corrupt, or not a usable gain set. A caller that can
+    /// produce the gain set again may treat it as absent (the next put replaces it).
+    pub fn is_unusable_record(&self) -> bool {
+        match self {
+            ServiceError::Undecodable { .. } => true,
+            ServiceError::Store(s) => matches!(s.as_ref(), StoreError::Corrupt { .. }),
+            _ => false,
         }
     }
 
@@ -70,6 +83,7 @@ impl ServiceError {
             ServiceError::BadRequest { .. } => Code::InvalidArgument,
             ServiceError::NotFound(_) => Code::NotFound,
             ServiceError::Exhausted(_) => Code::ResourceExhausted,
+            ServiceError::Unauthenticated(_) => Code::Unauthenticated,
             ServiceError::Unavailable(_) => Code::Unavailable,
             ServiceError::Internal(_) => Code::Internal,
         }
@@ -152,10 +166,17 @@ mod tests {
                 computed: 2,
             },
         };
-        assert_eq!(
-            Status::from(ServiceError::from(corrupt)).code(),
-            Code::DataLoss
-        );
+        let corrupt = ServiceError::from(corrupt);
+        assert!(corrupt.is_unusable_record());
+        assert_eq!(Status::from(corrupt).code(), Code::DataLoss);
+        let undecodable = ServiceError::Undecodable {
+            id: id.to_hex(),
+            reason: "x".into(),
+        };
+        assert!(undecodable.is_unusable_record());
+        assert_eq!(Status::from(undecodable).code(), Code::DataLoss);
+        assert!(!ServiceError::NotFound(id.to_hex()).is_unusable_record());
+        assert!(!ServiceError::Unavailable("closed".into()).is_unusable_record());
         let nf: Status = ServiceError::NotFound(id.to_hex()).into();
         assert_eq!(nf.code(), Code::NotFound);
         assert!(nf.message().contains(&id.to_hex()));

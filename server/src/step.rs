@@ -8,7 +8,6 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Instant;
 
-use dsas_control::law::LawInput;
 use dsas_proto::v1 as pb;
 use tokio::sync::{watch, OwnedSemaphorePermit};
 use tokio_stream::Stream;
@@ -36,33 +35,11 @@ pub fn evaluate(law: &ResolvedLaw, req: &pb::StepRequest) -> pb::StepResponse {
         } else {
             None
         };
-    let out = match (server_fault, &req.state) {
-        (None, Some(s)) => law.law.evaluate(&LawInput {
-            state: [s.v_y, s.r, s.psi_l, s.y_l, s.delta, s.delta_dot],
-            v_x: req.v_x,
-            driver_torque: req.driver_torque,
-            driver_state: req.driver_state,
-        }),
+    let out = match (server_fault, req.law_input()) {
+        (None, Some(input)) => law.law.evaluate(&input),
         _ => Default::default(),
     };
-    let fault = server_fault.or(out.fault.map(|f| f.as_str()));
-    pb::StepResponse {
-        seq: req.seq,
-        assist_torque: if fault.is_some() {
-            0.0
-        } else {
-            out.assist_torque
-        },
-        u: out.u,
-        u_sat: out.u_sat,
-        saturated: out.saturated,
-        mu: out.mu,
-        theta_d: out.theta_d,
-        memberships: out.memberships.to_vec(),
-        lyapunov: out.lyapunov,
-        in_invariant_set: out.in_invariant_set,
-        fault: fault.map(str::to_owned).unwrap_or_default(),
-    }
+    pb::StepResponse::from_law(req.seq, &out, server_fault)
 }
 
 type Resolve = Pin<
@@ -106,6 +83,19 @@ pub struct StepStream {
     _active: Active,
 }
 
+impl std::fmt::Debug for StepStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let state = match &self.state {
+            State::Resolving(_) => "resolving",
+            State::Running(_) => "running",
+            State::Done => "done",
+        };
+        f.debug_struct("StepStream")
+            .field("state", &state)
+            .finish_non_exhaustive()
+    }
+}
+
 impl StepStream {
     /// A stream that reads its first message, resolves the gain set it names, then answers every
     /// message. Errors of the first message end the stream with that status (`InvalidArgument`,
@@ -121,8 +111,9 @@ impl StepStream {
         metrics.active_streams.inc();
         let resolve: Resolve = Box::pin(async move {
             let first = inbound.message().await?.ok_or_else(|| {
-                Status::invalid_argument(
-                    "gain_set_id: the stream ended before its first message, which must carry it",
+                ServiceError::bad_request(
+                    "gain_set_id",
+                    "the stream ended before its first message, which must carry it",
                 )
             })?;
             if first.gain_set_id.is_empty() {
@@ -161,7 +152,10 @@ impl Stream for StepStream {
         }
         if this.shutdown.as_mut().poll(cx).is_ready() {
             this.state = State::Done;
-            return Poll::Ready(Some(Err(Status::unavailable("server is shutting down"))));
+            return Poll::Ready(Some(Err(ServiceError::Unavailable(
+                "server is shutting down".into(),
+            )
+            .into())));
         }
         loop {
             match &mut this.state {
