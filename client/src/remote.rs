@@ -3,7 +3,7 @@
 //! every message carries `seq` and `t`.
 //!
 //! Failure: when the stream breaks, a reply is late (`step_timeout`) or the server cannot be reached, the
-//! sample is [`Unavailable`] and the simulator applies `T_c = 0` (driver only). The controller then
+//! sample is [`Unavailable`] and the simulator ramps `T_c` to 0 (then the driver alone). The controller then
 //! reconnects with exponential backoff (wall clock), so a run outlives a server restart; each re-opened
 //! stream is counted in [`Controller::reconnects`].
 //!

@@ -135,7 +135,7 @@ pub fn describe(s: &Summary, dir: Option<&Path>) -> String {
     if s.controller_outage_steps > 0 {
         let _ = writeln!(
             o,
-            "  CONTROLLER UNAVAILABLE on {} steps ({:.3} s, T_c = 0: driver only), {} reconnect(s); first: {}",
+            "  CONTROLLER UNAVAILABLE on {} steps ({:.3} s, T_c ramped to 0: driver only), {} reconnect(s); first: {}",
             s.controller_outage_steps,
             s.controller_outage_s,
             s.controller_reconnects,
@@ -145,7 +145,7 @@ pub fn describe(s: &Summary, dir: Option<&Path>) -> String {
     if s.law_fault_steps > 0 {
         let _ = writeln!(
             o,
-            "  law safety stage zeroed T_c on {} steps",
+            "  safety stage faults on {} steps (the law withheld, T_c ramped to 0)",
             s.law_fault_steps
         );
     }

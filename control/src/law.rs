@@ -1,9 +1,11 @@
 //! The control law served per Step: driver activity (11), weighting (9), memberships (13), the PDC law
-//! (15), saturation and `T_c = mu(theta_d) sat(u)` (8), followed by a safety stage. No allocation.
+//! (15), saturation and `T_c = mu(theta_d) sat(u)` (8). No allocation. The law trusts its input: samples
+//! from outside reach it only through [`crate::safety::SafetyStage`], which checks them and its output.
 
 use crate::gainset::GainSet;
 use crate::params::{DriverParams, WeightingParams};
 use crate::polytope::{Premises, R};
+use crate::safety::Fault;
 
 /// One sample of the vehicle as the law sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -18,56 +20,10 @@ pub struct LawInput {
     pub driver_state: f64,
 }
 
-/// Why the safety stage zeroed the assistance.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Fault {
-    /// A state entry is NaN or infinite.
-    NonFiniteState,
-    /// `v_x` is NaN or infinite.
-    NonFiniteSpeed,
-    /// The driver torque is NaN or infinite.
-    NonFiniteDriverTorque,
-    /// `DS` is NaN or infinite.
-    NonFiniteDriverState,
-    /// `v_x` is outside the gain set's premise range.
-    SpeedOutOfRange,
-    /// `DS` is outside `[0, 1]`.
-    DriverStateOutOfRange,
-}
-
-impl Fault {
-    /// Every fault, in declaration order.
-    pub const ALL: [Fault; 6] = [
-        Fault::NonFiniteState,
-        Fault::NonFiniteSpeed,
-        Fault::NonFiniteDriverTorque,
-        Fault::NonFiniteDriverState,
-        Fault::SpeedOutOfRange,
-        Fault::DriverStateOutOfRange,
-    ];
-
-    /// The fault whose [`Fault::as_str`] is `code`.
-    pub fn from_code(code: &str) -> Option<Fault> {
-        Fault::ALL.into_iter().find(|f| f.as_str() == code)
-    }
-
-    /// A stable, human-readable code (the `fault` field of `StepResponse`).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Fault::NonFiniteState => "state: non-finite value",
-            Fault::NonFiniteSpeed => "v_x: non-finite value",
-            Fault::NonFiniteDriverTorque => "driver_torque: non-finite value",
-            Fault::NonFiniteDriverState => "driver_state: non-finite value",
-            Fault::SpeedOutOfRange => "v_x: outside the premise range of the gain set",
-            Fault::DriverStateOutOfRange => "driver_state: outside [0, 1]",
-        }
-    }
-}
-
 /// One evaluation of the law.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LawOutput {
-    /// `T_c`, N m (0 on a fault).
+    /// `T_c`, N m (on a fault: the safety stage's ramp towards 0).
     pub assist_torque: f64,
     /// Fictive torque `u` of (15).
     pub u: f64,
@@ -85,8 +41,11 @@ pub struct LawOutput {
     pub lyapunov: f64,
     /// `x' P x <= 1`.
     pub in_invariant_set: bool,
-    /// Why the safety stage zeroed `T_c`, if it did.
+    /// Why the safety stage withheld the law's torque, if it did (every other output is then 0).
     pub fault: Option<Fault>,
+    /// The safety stage limits the torque's rate: on its ramp to zero on a fault, or back to the law's
+    /// torque after one.
+    pub ramping: bool,
 }
 
 /// `x^e` with the choice of [`crate::activity`]'s `pow` (`powi` for a small whole exponent, else `powf`)
@@ -236,33 +195,21 @@ impl PdcLaw {
         }
     }
 
-    fn fault(&self, input: &LawInput) -> Option<Fault> {
-        if !input.state.iter().all(|x| x.is_finite()) {
-            Some(Fault::NonFiniteState)
-        } else if !input.v_x.is_finite() {
-            Some(Fault::NonFiniteSpeed)
-        } else if !input.driver_torque.is_finite() {
-            Some(Fault::NonFiniteDriverTorque)
-        } else if !input.driver_state.is_finite() {
-            Some(Fault::NonFiniteDriverState)
-        } else if !(self.premises.v_lo..=self.premises.v_hi).contains(&input.v_x) {
-            Some(Fault::SpeedOutOfRange)
-        } else if !(0.0..=1.0).contains(&input.driver_state) {
-            Some(Fault::DriverStateOutOfRange)
-        } else {
-            None
-        }
+    /// `v_x` inside the premise range `[v_min, v_max]` of the gain set (the speed Theorem 1 covers).
+    #[inline]
+    pub fn covers_speed(&self, v_x: f64) -> bool {
+        (self.premises.v_lo..=self.premises.v_hi).contains(&v_x)
     }
 
-    /// Evaluate (11), (9), (13), (15), (8) and the safety stage.
+    /// The actuator bound `u_max`, N m.
+    pub fn u_max(&self) -> f64 {
+        self.u_max
+    }
+
+    /// Evaluate (11), (9), (13), (15) and (8) on an admitted input (finite, plausible, `v_x` in the
+    /// premise range: [`crate::safety::SafetyStage`] checks that and the output's finiteness).
     #[inline]
     pub fn evaluate(&self, input: &LawInput) -> LawOutput {
-        if let Some(f) = self.fault(input) {
-            return LawOutput {
-                fault: Some(f),
-                ..Default::default()
-            };
-        }
         let x = &input.state;
         let th = self.pre.theta_d(input.driver_torque, input.driver_state);
         let m = self.pre.mu(th);
@@ -293,6 +240,7 @@ impl PdcLaw {
             lyapunov: v,
             in_invariant_set: v <= 1.0,
             fault: None,
+            ramping: false,
         }
     }
 }
@@ -303,19 +251,6 @@ mod tests {
     use crate::activity::theta_d;
     use crate::params::DesignSpec;
 
-    #[test]
-    fn fault_codes_are_distinct_and_parse_back() {
-        for f in Fault::ALL {
-            assert_eq!(Fault::from_code(f.as_str()), Some(f));
-            let same = Fault::ALL
-                .iter()
-                .filter(|g| g.as_str() == f.as_str())
-                .count();
-            assert_eq!(same, 1, "{f:?}");
-        }
-        assert_eq!(Fault::from_code("state: missing"), None);
-        assert_eq!(Fault::from_code(""), None);
-    }
     use crate::weighting::mu;
 
     /// A few units in the last place of values of order one (`theta_d = 1 - exp(..)` carries the rounding

@@ -15,6 +15,7 @@
 //! | [`verify`] | independent check of (17)-(21), (16), frozen-loop stability |
 //! | [`synthesis`] | `tau_1` search, wind capacity, the gain set |
 //! | [`law`] | (8), (15), `sat` |
+//! | [`safety`] | the safety stage before and after the law: admissible inputs, faults, ramps |
 //! | [`retarget`] | the law-only parameters of (11) |
 
 #![warn(missing_docs)]
@@ -31,6 +32,7 @@ pub mod lmi;
 pub mod params;
 pub mod polytope;
 pub mod retarget;
+pub mod safety;
 pub mod svec;
 pub mod synthesis;
 pub mod theorem1;
@@ -44,4 +46,5 @@ pub use gainset::GainSet;
 pub use id::GainSetId;
 pub use law::{LawInput, LawOutput, PdcLaw};
 pub use params::Problem;
+pub use safety::{Fault, FaultCode, SafetyStage, Sample, TorqueRamp};
 pub use synthesis::{synthesize, ALGORITHM_VERSION};

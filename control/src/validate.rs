@@ -145,10 +145,12 @@ pub fn validate(p: &Problem) -> Result<(), ControlError> {
     }
     finite("design.weighting.omega_3", w.omega_3)?;
     positive("design.weighting.mu_min", w.mu_min)?;
-    // The weighting must stay inside the premise range of mu over theta_d in [0, 1].
+    // The weighting must stay inside the premise range of mu over theta_d in [0, 1]. The bell (9) is
+    // monotone on each side of omega_3, so its extremes over [0, 1] are at 0, 1 and omega_3 (clamped):
+    // exact, not sampled.
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for k in 0..=1000 {
-        let m = mu(w, k as f64 / 1000.0);
+    for theta in [0.0, 1.0, w.omega_3.clamp(0.0, 1.0)] {
+        let m = mu(w, theta);
         lo = lo.min(m);
         hi = hi.max(m);
     }
@@ -195,5 +197,20 @@ mod tests {
             .unwrap_err()
             .to_string()
             .starts_with("design.weighting"));
+    }
+
+    /// Issue 11 item 6: a narrow bell between two of 1001 samples (mu(5e-4) = 1.25 > mu_hi) is caught.
+    #[test]
+    fn a_narrow_bell_between_samples_is_out_of_range() {
+        let mut p = Problem::default();
+        p.design.weighting.omega_1 = 1e-4;
+        p.design.weighting.omega_2 = 5.0;
+        p.design.weighting.omega_3 = 5e-4;
+        assert!((mu(&p.design.weighting, 5e-4) - 1.25).abs() < 1e-12);
+        let e = validate(&p).unwrap_err().to_string();
+        assert!(
+            e.starts_with("design.weighting") && e.contains("1.2500"),
+            "{e}"
+        );
     }
 }

@@ -38,7 +38,7 @@ use dsas_control::canonical::canonical_bytes;
 use dsas_control::{GainSetId, Problem, ALGORITHM_VERSION};
 
 pub use gain_set::GainSetDecodeError;
-pub use step::StepDecodeError;
+pub use step::{fault_code, StepDecodeError};
 
 /// The id of `problem`'s gain set: the hash of [`ALGORITHM_VERSION`] and the problem's canonical bytes
 /// ([`GainSetId::derive`]). Problems equal field for field have the same id, whoever computes it.

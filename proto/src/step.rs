@@ -1,69 +1,67 @@
-//! The `Step` messages and the law's input and output (`dsas_control::law`).
+//! The `Step` messages and the safety stage's sample and the law's output (`dsas_control::safety`,
+//! `dsas_control::law`).
 
-use dsas_control::law::Fault;
+use dsas_control::safety::{field_name, Fault, FaultCode, Sample};
 use dsas_control::{LawInput, LawOutput};
 
 use crate::v1 as pb;
 
-impl From<&pb::VehicleState> for [f64; 6] {
-    /// The law's state order `[v_y, r, psi_l, y_l, delta, delta_dot]`.
+impl From<&pb::VehicleState> for [Option<f64>; 6] {
+    /// The law's state order `[v_y, r, psi_l, y_l, delta, delta_dot]`, absent entries `None`.
     fn from(s: &pb::VehicleState) -> Self {
         [s.v_y, s.r, s.psi_l, s.y_l, s.delta, s.delta_dot]
     }
 }
 
 impl From<&[f64; 6]> for pb::VehicleState {
-    /// From the law's state order `[v_y, r, psi_l, y_l, delta, delta_dot]`.
+    /// From the law's state order `[v_y, r, psi_l, y_l, delta, delta_dot]`, every entry present.
     fn from(s: &[f64; 6]) -> Self {
         pb::VehicleState {
-            v_y: s[0],
-            r: s[1],
-            psi_l: s[2],
-            y_l: s[3],
-            delta: s[4],
-            delta_dot: s[5],
+            v_y: Some(s[0]),
+            r: Some(s[1]),
+            psi_l: Some(s[2]),
+            y_l: Some(s[3]),
+            delta: Some(s[4]),
+            delta_dot: Some(s[5]),
         }
     }
 }
 
 impl pb::StepRequest {
-    /// Sample `seq` at time `t` (`gain_set_id` empty but on a stream's first message).
+    /// Sample `seq` at time `t` (`gain_set_id` empty but on a stream's first message), every measurement
+    /// present.
     pub fn from_law_input(gain_set_id: String, seq: u64, t: f64, input: &LawInput) -> Self {
         pb::StepRequest {
             gain_set_id,
             seq,
             t,
             state: Some((&input.state).into()),
-            v_x: input.v_x,
-            driver_torque: input.driver_torque,
-            driver_state: input.driver_state,
+            v_x: Some(input.v_x),
+            driver_torque: Some(input.driver_torque),
+            driver_state: Some(input.driver_state),
+            curvature: None,
         }
     }
 
-    /// The law's input, or `None` when the message carries no state.
-    pub fn law_input(&self) -> Option<LawInput> {
-        let state = self.state.as_ref()?;
-        Some(LawInput {
-            state: state.into(),
+    /// The sample as the safety stage sees it: what is absent stays absent (an absent `state` is six
+    /// absent entries).
+    pub fn sample(&self) -> Sample {
+        Sample {
+            state: self.state.as_ref().map(Into::into).unwrap_or([None; 6]),
             v_x: self.v_x,
             driver_torque: self.driver_torque,
             driver_state: self.driver_state,
-        })
+            curvature: self.curvature,
+        }
     }
 }
 
 impl pb::StepResponse {
-    /// The reply to sample `seq`: the law's output `out` with `fault`, the server's own if it has one,
-    /// else the law's. On a fault the assistance torque is 0.
-    pub fn from_law(seq: u64, out: &LawOutput, server_fault: Option<&str>) -> Self {
-        let fault = server_fault.or(out.fault.map(Fault::as_str));
+    /// The reply to sample `seq`: the safety stage's output `out` (the law's, or a fault with its ramp).
+    pub fn from_law(seq: u64, out: &LawOutput) -> Self {
         pb::StepResponse {
             seq,
-            assist_torque: if fault.is_some() {
-                0.0
-            } else {
-                out.assist_torque
-            },
+            assist_torque: out.assist_torque,
             u: out.u,
             u_sat: out.u_sat,
             saturated: out.saturated,
@@ -72,8 +70,54 @@ impl pb::StepResponse {
             memberships: out.memberships.to_vec(),
             lyapunov: out.lyapunov,
             in_invariant_set: out.in_invariant_set,
-            fault: fault.map(str::to_owned).unwrap_or_default(),
+            fault: out.fault.map(|f| f.message()).unwrap_or_default(),
+            fault_code: out
+                .fault
+                .map_or(pb::FaultCode::None, |f| fault_code(f.code))
+                .into(),
+            fault_field: out.fault.map(|f| f.field).unwrap_or_default().to_owned(),
+            ramping: out.ramping,
         }
+    }
+
+    /// The fault of this reply, if any.
+    pub fn law_fault(&self) -> Result<Option<Fault>, StepDecodeError> {
+        let code = match pb::FaultCode::try_from(self.fault_code) {
+            Ok(pb::FaultCode::None) => return Ok(None),
+            Ok(c) => control_code(c),
+            Err(_) => return Err(StepDecodeError::FaultCode(self.fault_code)),
+        };
+        let field = field_name(&self.fault_field)
+            .ok_or_else(|| StepDecodeError::FaultField(self.fault_field.clone()))?;
+        Ok(Some(Fault::new(code, field)))
+    }
+}
+
+/// The proto's code of a fault code.
+pub fn fault_code(c: FaultCode) -> pb::FaultCode {
+    match c {
+        FaultCode::NonFiniteInput => pb::FaultCode::NonFiniteInput,
+        FaultCode::ImplausibleInput => pb::FaultCode::ImplausibleInput,
+        FaultCode::MissingInput => pb::FaultCode::MissingInput,
+        FaultCode::SpeedOutsidePremise => pb::FaultCode::SpeedOutsidePremise,
+        FaultCode::NonFiniteOutput => pb::FaultCode::NonFiniteOutput,
+        FaultCode::StaleSample => pb::FaultCode::StaleSample,
+        FaultCode::GainSetMismatch => pb::FaultCode::GainSetMismatch,
+        FaultCode::Outage => pb::FaultCode::Outage,
+    }
+}
+
+/// The fault code of a proto code other than `None`.
+fn control_code(c: pb::FaultCode) -> FaultCode {
+    match c {
+        pb::FaultCode::NonFiniteInput => FaultCode::NonFiniteInput,
+        pb::FaultCode::ImplausibleInput => FaultCode::ImplausibleInput,
+        pb::FaultCode::MissingInput => FaultCode::MissingInput,
+        pb::FaultCode::SpeedOutsidePremise => FaultCode::SpeedOutsidePremise,
+        pb::FaultCode::NonFiniteOutput => FaultCode::NonFiniteOutput,
+        pb::FaultCode::StaleSample => FaultCode::StaleSample,
+        pb::FaultCode::GainSetMismatch => FaultCode::GainSetMismatch,
+        pb::FaultCode::Outage | pb::FaultCode::None => FaultCode::Outage,
     }
 }
 
@@ -83,9 +127,12 @@ pub enum StepDecodeError {
     /// Not one membership per rule.
     #[error("{0} memberships, expected 8")]
     Memberships(usize),
-    /// A fault that is not one of the law's (the server's own, e.g. `state: missing`).
-    #[error("server fault: {0}")]
-    ServerFault(String),
+    /// A fault code this client does not know.
+    #[error("unknown fault code {0}")]
+    FaultCode(i32),
+    /// A fault field this client does not know.
+    #[error("unknown fault field {0:?}")]
+    FaultField(String),
 }
 
 impl TryFrom<&pb::StepResponse> for LawOutput {
@@ -97,12 +144,6 @@ impl TryFrom<&pb::StepResponse> for LawOutput {
             .as_slice()
             .try_into()
             .map_err(|_| StepDecodeError::Memberships(r.memberships.len()))?;
-        let fault = match r.fault.as_str() {
-            "" => None,
-            code => Some(
-                Fault::from_code(code).ok_or_else(|| StepDecodeError::ServerFault(code.into()))?,
-            ),
-        };
         Ok(LawOutput {
             assist_torque: r.assist_torque,
             u: r.u,
@@ -113,7 +154,8 @@ impl TryFrom<&pb::StepResponse> for LawOutput {
             memberships,
             lyapunov: r.lyapunov,
             in_invariant_set: r.in_invariant_set,
-            fault,
+            fault: r.law_fault()?,
+            ramping: r.ramping,
         })
     }
 }
@@ -134,11 +176,12 @@ mod tests {
             lyapunov: 0.5,
             in_invariant_set: true,
             fault,
+            ramping: fault.is_some(),
         }
     }
 
     #[test]
-    fn request_carries_the_law_input_both_ways() {
+    fn request_carries_the_sample_both_ways() {
         let input = LawInput {
             state: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
             v_x: 15.0,
@@ -147,38 +190,64 @@ mod tests {
         };
         let r = pb::StepRequest::from_law_input("ab".into(), 7, 0.007, &input);
         assert_eq!((r.gain_set_id.as_str(), r.seq, r.t), ("ab", 7, 0.007));
-        assert_eq!(r.state.as_ref().unwrap().y_l, 4.0);
-        assert_eq!(r.law_input(), Some(input));
-        let none = pb::StepRequest { state: None, ..r };
-        assert_eq!(none.law_input(), None);
+        assert_eq!(r.state.as_ref().unwrap().y_l, Some(4.0));
+        assert_eq!(r.sample(), Sample::from(&input));
+        assert_eq!(r.sample().admit(), Ok(input));
+        let none = pb::StepRequest {
+            state: None,
+            driver_state: None,
+            ..r
+        };
+        let s = none.sample();
+        assert_eq!((s.state, s.driver_state), ([None; 6], None));
     }
 
     #[test]
-    fn response_round_trips_and_a_fault_zeroes_the_torque() {
+    fn every_fault_code_round_trips() {
+        for c in FaultCode::ALL {
+            let p = fault_code(c);
+            assert_eq!(p as i32, c as i32, "the proto's numbers are the control's");
+            assert_eq!(control_code(p), c);
+        }
+    }
+
+    #[test]
+    fn response_round_trips_with_its_fault() {
         let out = output(None);
-        let r = pb::StepResponse::from_law(3, &out, None);
+        let r = pb::StepResponse::from_law(3, &out);
         assert_eq!((r.seq, r.assist_torque, r.fault.as_str()), (3, 1.5, ""));
+        assert_eq!(r.fault_code(), pb::FaultCode::None);
         assert_eq!(LawOutput::try_from(&r), Ok(out));
 
-        let out = output(Some(Fault::SpeedOutOfRange));
-        let r = pb::StepResponse::from_law(4, &out, None);
-        assert_eq!(r.assist_torque, 0.0);
-        assert_eq!(r.fault, Fault::SpeedOutOfRange.as_str());
+        let f = Fault::new(FaultCode::SpeedOutsidePremise, "v_x");
+        let out = output(Some(f));
+        let r = pb::StepResponse::from_law(4, &out);
+        assert_eq!(r.fault, "v_x: outside the premise range of the gain set");
         assert_eq!(
-            LawOutput::try_from(&r).unwrap().fault,
-            Some(Fault::SpeedOutOfRange)
+            (r.fault_code(), r.fault_field.as_str(), r.ramping),
+            (pb::FaultCode::SpeedOutsidePremise, "v_x", true)
         );
+        assert_eq!(LawOutput::try_from(&r), Ok(out));
 
-        // The server's own fault wins, and is not a law fault on the way back.
-        let r = pb::StepResponse::from_law(5, &output(None), Some("state: missing"));
-        assert_eq!((r.assist_torque, r.fault.as_str()), (0.0, "state: missing"));
+        let unknown = pb::StepResponse {
+            fault_code: 99,
+            ..r.clone()
+        };
         assert_eq!(
-            LawOutput::try_from(&r),
-            Err(StepDecodeError::ServerFault("state: missing".into()))
+            LawOutput::try_from(&unknown),
+            Err(StepDecodeError::FaultCode(99))
+        );
+        let bad_field = pb::StepResponse {
+            fault_field: "wheel".into(),
+            ..r
+        };
+        assert_eq!(
+            LawOutput::try_from(&bad_field),
+            Err(StepDecodeError::FaultField("wheel".into()))
         );
         let short = pb::StepResponse {
             memberships: vec![0.5; 2],
-            ..pb::StepResponse::from_law(6, &output(None), None)
+            ..pb::StepResponse::from_law(6, &output(None))
         };
         assert_eq!(
             LawOutput::try_from(&short),

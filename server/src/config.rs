@@ -52,6 +52,17 @@ pub mod defaults {
     pub const MAX_MESSAGE_BYTES: usize = 4 * 1024 * 1024;
     /// `--shutdown-grace-secs`.
     pub const SHUTDOWN_GRACE_SECS: f64 = 10.0;
+    /// `--fault-ramp-rate`, N m/s (the safety stage's default).
+    pub const FAULT_RAMP_RATE: f64 = dsas_control::safety::DEFAULT_RAMP_RATE;
+}
+
+/// A finite number > 0 (`--fault-ramp-rate`).
+fn positive_rate(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) => Err(format!("must be finite and > 0 (got {x:e})")),
+        Err(e) => Err(format!("{s:?}: {e}")),
+    }
 }
 
 /// The server's configuration (everything but the listen address is used by [`crate::serve`]).
@@ -104,6 +115,11 @@ pub struct Config {
     /// On SIGTERM/SIGINT, how long in-flight RPCs may take to finish before the server exits anyway.
     #[arg(long, env = "DSAS_SHUTDOWN_GRACE_SECS", default_value_t = defaults::SHUTDOWN_GRACE_SECS)]
     pub shutdown_grace_secs: f64,
+
+    /// Torque rate of the Step safety stage, N m/s: on a fault the assistance ramps from its last value
+    /// to zero at this rate (and back to the law's after the fault), never a step.
+    #[arg(long, env = "DSAS_FAULT_RAMP_RATE", default_value_t = defaults::FAULT_RAMP_RATE, value_parser = positive_rate)]
+    pub fault_ramp_rate: f64,
 }
 
 impl Default for Config {
@@ -122,6 +138,7 @@ impl Default for Config {
             tls_key: None,
             auth_token: None,
             shutdown_grace_secs: defaults::SHUTDOWN_GRACE_SECS,
+            fault_ramp_rate: defaults::FAULT_RAMP_RATE,
         }
     }
 }
@@ -156,6 +173,7 @@ impl fmt::Debug for Config {
             .field("max_concurrent_syntheses", &self.max_concurrent_syntheses())
             .field("max_pending_syntheses", &self.max_pending_syntheses)
             .field("max_step_streams", &self.max_step_streams)
+            .field("fault_ramp_rate", &self.fault_ramp_rate)
             .field("max_concurrent_streams", &self.max_concurrent_streams)
             .field("max_message_bytes", &self.max_message_bytes)
             .field("tls_cert", &self.tls_cert)

@@ -143,6 +143,7 @@ pub async fn serve_with(
     let control = SharedControlServer::new(SharedControlService::new(
         core.clone(),
         config.max_step_streams,
+        config.fault_ramp_rate,
         drain_rx.clone(),
     ))
     .max_decoding_message_size(config.max_message_bytes)

@@ -174,7 +174,7 @@ impl Metrics {
         );
         registry.register(
             "dsas_step_faults",
-            "Step messages answered with a fault (assist torque 0)",
+            "Step messages answered with a fault (the law withheld; the torque on its ramp to 0)",
             step_faults.clone(),
         );
         registry.register(

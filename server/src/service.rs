@@ -18,15 +18,22 @@ pub struct SharedControlService {
     core: Arc<Core>,
     step_slots: Arc<Semaphore>,
     max_step_streams: usize,
+    fault_ramp_rate: f64,
     shutdown: watch::Receiver<bool>,
 }
 
 impl SharedControlService {
-    pub fn new(core: Arc<Core>, max_step_streams: usize, shutdown: watch::Receiver<bool>) -> Self {
+    pub fn new(
+        core: Arc<Core>,
+        max_step_streams: usize,
+        fault_ramp_rate: f64,
+        shutdown: watch::Receiver<bool>,
+    ) -> Self {
         Self {
             core,
             step_slots: Arc::new(Semaphore::new(max_step_streams)),
             max_step_streams,
+            fault_ramp_rate,
             shutdown,
         }
     }
@@ -89,6 +96,7 @@ impl SharedControl for SharedControlService {
             self.core.clone(),
             request.into_inner(),
             slot,
+            self.fault_ramp_rate,
             self.shutdown.clone(),
         )))
     }

@@ -1,6 +1,7 @@
-//! The Step stream: resolve the gain set once (from the first message), then evaluate the law per
-//! message with no store access and no lock. A safety stage before the law turns malformed samples
-//! into a zero-torque response with a `fault`; it never ends the stream.
+//! The Step stream: resolve the gain set once (from the first message), then pass every message through
+//! the stream's own safety stage (`dsas_control::safety::SafetyStage`: presence, finiteness and
+//! plausibility of the inputs, increasing `seq` and `t`, the premise range, finite outputs, the torque
+//! ramp on a fault) with no store access and no lock. A fault never ends the stream.
 
 use std::future::Future;
 use std::pin::Pin;
@@ -8,6 +9,7 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::Instant;
 
+use dsas_control::safety::{Fault, FaultCode, SafetyStage};
 use dsas_proto::v1 as pb;
 use tokio::sync::{watch, OwnedSemaphorePermit};
 use tokio_stream::Stream;
@@ -17,29 +19,18 @@ use crate::core::{parse_id, Core, ResolvedLaw};
 use crate::error::ServiceError;
 use crate::metrics::Metrics;
 
-/// Server-side faults, checked before the law's own (non-finite and out-of-range inputs).
-pub const FAULT_STATE_MISSING: &str = "state: missing";
-pub const FAULT_T_NON_FINITE: &str = "t: non-finite value";
-pub const FAULT_OTHER_GAIN_SET: &str =
-    "gain_set_id: differs from the stream's gain set (open a new stream to switch)";
-
-/// One Step message through the safety stage and the law.
-pub fn evaluate(law: &ResolvedLaw, req: &pb::StepRequest) -> pb::StepResponse {
-    let server_fault =
-        if !req.gain_set_id.is_empty() && !req.gain_set_id.eq_ignore_ascii_case(&law.id) {
-            Some(FAULT_OTHER_GAIN_SET)
-        } else if !req.t.is_finite() {
-            Some(FAULT_T_NON_FINITE)
-        } else if req.state.is_none() {
-            Some(FAULT_STATE_MISSING)
-        } else {
-            None
-        };
-    let out = match (server_fault, req.law_input()) {
-        (None, Some(input)) => law.law.evaluate(&input),
-        _ => Default::default(),
+/// One Step message of the stream of gain set `id` through its safety stage and the law.
+pub fn evaluate(id: &str, stage: &mut SafetyStage, req: &pb::StepRequest) -> pb::StepResponse {
+    let out = if !req.gain_set_id.is_empty() && !req.gain_set_id.eq_ignore_ascii_case(id) {
+        stage.reject(
+            req.seq,
+            req.t,
+            Fault::new(FaultCode::GainSetMismatch, "gain_set_id"),
+        )
+    } else {
+        stage.step(req.seq, req.t, &req.sample())
     };
-    pb::StepResponse::from_law(req.seq, &out, server_fault)
+    pb::StepResponse::from_law(req.seq, &out)
 }
 
 type Resolve = Pin<
@@ -54,7 +45,8 @@ struct Running {
     inbound: Streaming<pb::StepRequest>,
     /// The first message, read while resolving, not yet answered.
     first: Option<pb::StepRequest>,
-    law: ResolvedLaw,
+    id: String,
+    stage: SafetyStage,
 }
 
 enum State {
@@ -79,6 +71,7 @@ impl Drop for Active {
 pub struct StepStream {
     state: State,
     metrics: Arc<Metrics>,
+    fault_ramp_rate: f64,
     shutdown: Pin<Box<dyn Future<Output = ()> + Send>>,
     _active: Active,
 }
@@ -104,6 +97,7 @@ impl StepStream {
         core: Arc<Core>,
         mut inbound: Streaming<pb::StepRequest>,
         slot: OwnedSemaphorePermit,
+        fault_ramp_rate: f64,
         mut shutdown: watch::Receiver<bool>,
     ) -> Self {
         let metrics = core.metrics.clone();
@@ -131,6 +125,7 @@ impl StepStream {
         Self {
             state: State::Resolving(resolve),
             metrics: metrics.clone(),
+            fault_ramp_rate,
             shutdown: Box::pin(async move {
                 let _ = shutdown.wait_for(|s| *s).await;
             }),
@@ -170,7 +165,8 @@ impl Stream for StepStream {
                         this.state = State::Running(Box::new(Running {
                             inbound,
                             first: Some(first),
-                            law,
+                            id: law.id,
+                            stage: SafetyStage::new(law.law, this.fault_ramp_rate),
                         }));
                     }
                 },
@@ -190,16 +186,22 @@ impl Stream for StepStream {
                             }
                         },
                     };
-                    return Poll::Ready(Some(Ok(evaluate_with(&this.metrics, &run.law, &req))));
+                    let resp = evaluate_with(&this.metrics, &run.id, &mut run.stage, &req);
+                    return Poll::Ready(Some(Ok(resp)));
                 }
             }
         }
     }
 }
 
-fn evaluate_with(metrics: &Metrics, law: &ResolvedLaw, req: &pb::StepRequest) -> pb::StepResponse {
+fn evaluate_with(
+    metrics: &Metrics,
+    id: &str,
+    stage: &mut SafetyStage,
+    req: &pb::StepRequest,
+) -> pb::StepResponse {
     let t0 = Instant::now();
-    let resp = evaluate(law, req);
+    let resp = evaluate(id, stage, req);
     metrics.step_requests.inc();
     if !resp.fault.is_empty() {
         metrics.step_faults.inc();
@@ -212,73 +214,106 @@ fn evaluate_with(metrics: &Metrics, law: &ResolvedLaw, req: &pb::StepRequest) ->
 mod tests {
     use super::*;
     use dsas_control::gainset::Matrix;
+    use dsas_control::safety::DEFAULT_RAMP_RATE;
     use dsas_control::{GainSet, PdcLaw, Problem};
 
-    fn law() -> ResolvedLaw {
+    const ID: &str = "abababababababababababababababababababababababababababababababab";
+
+    fn stage() -> SafetyStage {
         let g = GainSet {
-            id: "ab".repeat(32),
+            id: ID.into(),
             problem: Problem::default(),
             gains: Matrix::from_fn(8, 6, |_, j| if j == 3 { -10.0 } else { 0.0 }),
             lyapunov_p: Matrix::from_fn(6, 6, |i, j| if i == j { 1.0 } else { 0.0 }),
             ..Default::default()
         };
-        ResolvedLaw {
-            id: g.id.clone(),
-            law: PdcLaw::from_gain_set(&g),
-        }
+        SafetyStage::new(PdcLaw::from_gain_set(&g), DEFAULT_RAMP_RATE)
     }
 
-    fn req(y_l: f64) -> pb::StepRequest {
+    fn req(seq: u64, y_l: f64) -> pb::StepRequest {
         pb::StepRequest {
             gain_set_id: String::new(),
-            seq: 7,
-            t: 0.1,
-            state: Some(pb::VehicleState {
-                y_l,
-                ..Default::default()
-            }),
-            v_x: 20.0,
-            driver_torque: 0.0,
-            driver_state: 1.0,
+            seq,
+            t: seq as f64 * 1e-3,
+            state: Some((&[0.0, 0.0, 0.0, y_l, 0.0, 0.0]).into()),
+            v_x: Some(20.0),
+            driver_torque: Some(0.0),
+            driver_state: Some(1.0),
+            curvature: None,
         }
     }
 
     #[test]
     fn a_good_sample_gets_the_law() {
-        let r = evaluate(&law(), &req(0.5));
-        assert_eq!(r.fault, "");
+        let r = evaluate(ID, &mut stage(), &req(7, 0.5));
+        assert_eq!(
+            (r.fault.as_str(), r.fault_code()),
+            ("", pb::FaultCode::None)
+        );
         assert_eq!(r.seq, 7);
         assert_eq!(r.memberships.len(), 8);
         assert!((r.u - -5.0).abs() < 1e-12, "{r:?}");
-        assert!(r.assist_torque != 0.0 && !r.saturated);
+        assert!(r.assist_torque != 0.0 && !r.saturated && !r.ramping);
         assert!(r.in_invariant_set && (r.lyapunov - 0.25).abs() < 1e-12);
     }
 
     #[test]
-    fn bad_samples_get_zero_torque_and_a_fault() {
-        let l = law();
-        let r = evaluate(&l, &req(f64::NAN));
+    fn bad_samples_get_a_coded_fault_and_no_torque() {
+        let code = |q: &pb::StepRequest| {
+            let r = evaluate(ID, &mut stage(), q);
+            assert_eq!(r.assist_torque, 0.0, "{r:?}");
+            (r.fault_code(), r.fault_field, r.fault)
+        };
         assert_eq!(
-            (r.assist_torque, r.fault.as_str()),
-            (0.0, "state: non-finite value")
+            code(&req(1, f64::NAN)),
+            (
+                pb::FaultCode::NonFiniteInput,
+                "state.y_l".into(),
+                "state.y_l: non-finite value".into()
+            )
         );
-        let mut q = req(0.1);
-        q.v_x = 100.0;
-        assert!(evaluate(&l, &q).fault.starts_with("v_x: outside"));
-        q = req(0.1);
+        let mut q = req(1, 0.1);
+        q.v_x = Some(100.0);
+        assert_eq!(code(&q).0, pb::FaultCode::ImplausibleInput);
+        q.v_x = Some(30.0);
+        assert_eq!(code(&q).0, pb::FaultCode::SpeedOutsidePremise);
+        q = req(1, 0.1);
         q.state = None;
-        assert_eq!(evaluate(&l, &q).fault, FAULT_STATE_MISSING);
-        q = req(0.1);
-        q.t = f64::INFINITY;
-        assert_eq!(evaluate(&l, &q).fault, FAULT_T_NON_FINITE);
-        q = req(0.1);
-        q.gain_set_id = "cd".repeat(32);
-        assert_eq!(evaluate(&l, &q).fault, FAULT_OTHER_GAIN_SET);
-        q.gain_set_id = "AB".repeat(32);
         assert_eq!(
-            evaluate(&l, &q).fault,
+            code(&q).1,
+            "state.v_y",
+            "an absent state: its first entry is missing"
+        );
+        q = req(1, 0.1);
+        q.driver_state = None;
+        assert_eq!(
+            code(&q),
+            (
+                pb::FaultCode::MissingInput,
+                "driver_state".into(),
+                "driver_state: missing".into()
+            )
+        );
+        q = req(1, 0.1);
+        q.t = f64::INFINITY;
+        assert_eq!(code(&q).1, "t");
+        q = req(1, 0.1);
+        q.gain_set_id = "cd".repeat(32);
+        assert_eq!(code(&q).0, pb::FaultCode::GainSetMismatch);
+        q.gain_set_id = ID.to_uppercase();
+        assert_eq!(
+            evaluate(ID, &mut stage(), &q).fault,
             "",
             "the same id in upper case is fine"
         );
+    }
+
+    #[test]
+    fn a_repeated_sample_is_stale_and_ramps() {
+        let mut st = stage();
+        let first = evaluate(ID, &mut st, &req(1, 0.5));
+        let again = evaluate(ID, &mut st, &req(1, 0.5));
+        assert_eq!(again.fault_code(), pb::FaultCode::StaleSample);
+        assert!(again.ramping && again.assist_torque.abs() < first.assist_torque.abs());
     }
 }

@@ -236,13 +236,7 @@ async fn step_answers_two_messages_with_the_law_of_the_gain_set() {
     for (q, r) in reqs.iter().zip(&got) {
         assert_eq!(r.seq, q.seq);
         assert_eq!(r.fault, "");
-        let s = q.state.as_ref().unwrap();
-        let want = law.evaluate(&dsas_control::LawInput {
-            state: [s.v_y, s.r, s.psi_l, s.y_l, s.delta, s.delta_dot],
-            v_x: q.v_x,
-            driver_torque: q.driver_torque,
-            driver_state: q.driver_state,
-        });
+        let want = law.evaluate(&q.sample().admit().expect("an admissible sample"));
         assert_eq!(r.assist_torque, want.assist_torque);
         assert_eq!(r.u, want.u);
         assert_eq!(r.mu, want.mu);
@@ -276,26 +270,47 @@ async fn step_with_nan_gives_a_fault_and_the_stream_continues() {
     let r1 = out.next().await.unwrap().unwrap();
     assert_eq!((r1.seq, r1.fault.as_str()), (1, ""));
 
+    // 50 N m/s (the default ramp) over the 0.01 s between samples.
+    let step = 0.5 + 1e-12;
     tx.send(step_req("", 2, f64::NAN)).await.unwrap();
     let r2 = out.next().await.unwrap().unwrap();
     assert_eq!(r2.seq, 2);
-    assert_eq!(r2.assist_torque, 0.0);
-    assert_eq!(r2.fault, "state: non-finite value");
+    assert_eq!(
+        (r2.fault_code(), r2.fault_field.as_str(), r2.fault.as_str()),
+        (
+            pb::FaultCode::NonFiniteInput,
+            "state.y_l",
+            "state.y_l: non-finite value"
+        )
+    );
+    assert!((r1.assist_torque - r2.assist_torque).abs() <= step);
+    assert!(r2.assist_torque.abs() < r1.assist_torque.abs() || r2.assist_torque == 0.0);
+    assert_eq!(r2.ramping, r2.assist_torque != 0.0);
 
     let mut fast = step_req("", 3, 0.1);
-    fast.v_x = 80.0;
+    fast.v_x = Some(80.0);
     tx.send(fast).await.unwrap();
     let r3 = out.next().await.unwrap().unwrap();
-    assert_eq!(r3.assist_torque, 0.0);
+    assert_eq!(r3.fault_code(), pb::FaultCode::SpeedOutsidePremise);
     assert!(r3.fault.starts_with("v_x: outside"), "{}", r3.fault);
+    assert!((r2.assist_torque - r3.assist_torque).abs() <= step);
 
-    tx.send(step_req("", 4, 0.1)).await.unwrap();
-    let r4 = out.next().await.unwrap().unwrap();
-    assert_eq!((r4.seq, r4.fault.as_str()), (4, ""));
-    assert_eq!(
-        r4.assist_torque, r1.assist_torque,
-        "same input, same output"
-    );
+    // Good samples again: the torque returns to the law's at the ramp's rate, then is the law's.
+    let mut prev = r3.assist_torque;
+    let mut seq = 4;
+    loop {
+        tx.send(step_req("", seq, 0.1)).await.unwrap();
+        let r = out.next().await.unwrap().unwrap();
+        assert_eq!((r.seq, r.fault.as_str()), (seq, ""));
+        assert!((r.assist_torque - prev).abs() <= step);
+        prev = r.assist_torque;
+        seq += 1;
+        if !r.ramping {
+            assert_eq!(r.assist_torque, r1.assist_torque, "same input, same output");
+            break;
+        }
+        assert!(seq < 200, "the ramp ends");
+    }
 
     drop(tx);
     assert!(

@@ -192,6 +192,32 @@ check "Step reports 8 memberships each" test "$(sed -n 3p "$TMP/step.summary")" 
 check "Step reports no fault" test "$(sed -n 4p "$TMP/step.summary")" = "'' ''"
 check "Step gives a non-zero assist torque" test "$(sed -n 5p "$TMP/step.summary")" = True
 
+# -- the safety stage: issue 11's reproductions get a coded fault and no torque -----------------------
+HUGE='"state":{"vY":1.7976931348623157e308,"r":0,"psiL":0,"yL":0,"delta":-1.7976931348623157e308,"deltaDot":0}'
+printf '{"gainSetId":"%s","seq":1,"t":0.0,%s,"vX":20,"driverTorque":0,"driverState":1}\n{"seq":2,"t":0.01,%s,"vX":20,"driverTorque":0.5}\n{"seq":2,"t":0.02,%s,"vX":20,"driverTorque":0.5,"driverState":0.8}\n' \
+    "$ID" "$HUGE" "$STATE" "$STATE" >"$TMP/fault.in"
+G -d @ "$ADDR" dsas.v1.SharedControl/Step <"$TMP/fault.in" >"$TMP/fault.out"
+python3 - "$TMP/fault.out" >"$TMP/fault.summary" <<'PY'
+import json, sys
+text = open(sys.argv[1]).read()
+dec = json.JSONDecoder()
+i, msgs = 0, []
+while i < len(text):
+    if text[i].isspace():
+        i += 1
+        continue
+    m, i = dec.raw_decode(text, i)
+    msgs.append(m)
+for m in msgs:
+    print(m.get("faultCode", ""), m.get("faultField", ""), m.get("assistTorque", 0))
+PY
+check "a 1.8e308 state is an implausible input with no torque" \
+    test "$(sed -n 1p "$TMP/fault.summary")" = "FAULT_CODE_IMPLAUSIBLE_INPUT state.v_y 0"
+check "an absent driverState is a missing input, not DS = 0" \
+    test "$(sed -n 2p "$TMP/fault.summary")" = "FAULT_CODE_MISSING_INPUT driver_state 0"
+check "a repeated seq is a stale sample" \
+    test "$(sed -n 3p "$TMP/fault.summary")" = "FAULT_CODE_STALE_SAMPLE seq 0"
+
 # -- graceful shutdown ------------------------------------------------------------------------------
 kill -TERM "$SERVER_PID"
 RC=0

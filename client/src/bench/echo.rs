@@ -50,7 +50,7 @@ pub fn typical_reply() -> StepResponse {
         memberships: vec![0.2, 0.1, 0.15, 0.05, 0.2, 0.1, 0.15, 0.05],
         lyapunov: 0.031_25,
         in_invariant_set: true,
-        fault: String::new(),
+        ..Default::default()
     }
 }
 

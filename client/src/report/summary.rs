@@ -214,7 +214,7 @@ pub fn summarize(scn: &Scenario, g: &GainSet, stats: &RunStats, trace: &[Sample]
             }
             if stats.fault_steps > 0 {
                 n.push(
-                    "the law's safety stage zeroed T_c on some steps (see law_fault_steps)".into(),
+                    "the safety stage withheld the law on some steps (a fault; T_c ramped to 0; see law_fault_steps)".into(),
                 );
             }
             n

@@ -3,10 +3,11 @@
 //! ([`crate::remote::RemoteController`]) sends the same sample over the server's `Step` stream. The local law
 //! is exactly what the server's `Step` computes, so a local run is the reference for a remote one.
 
-use dsas_control::{GainSet, LawInput, LawOutput, PdcLaw};
+use dsas_control::safety::{Sample, DEFAULT_RAMP_RATE};
+use dsas_control::{GainSet, LawInput, LawOutput, PdcLaw, SafetyStage};
 
 /// The control source is unavailable for this sample (e.g. the server went away). The simulator then
-/// applies `T_c = 0` (driver only) and records the outage.
+/// ramps `T_c` to 0 at the safety stage's default rate (the driver alone once it is there) and records the outage.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unavailable(pub String);
 
@@ -21,16 +22,17 @@ pub trait Controller {
     }
 }
 
-/// The PDC law of one gain set, evaluated in-process.
+/// The PDC law of one gain set behind the same safety stage as the server's Step (at its default ramp
+/// rate), evaluated in-process.
 #[derive(Debug, Clone)]
 pub struct LocalController {
-    law: PdcLaw,
+    stage: SafetyStage,
 }
 
 impl LocalController {
     pub fn new(g: &GainSet) -> Self {
         Self {
-            law: PdcLaw::from_gain_set(g),
+            stage: SafetyStage::new(PdcLaw::from_gain_set(g), DEFAULT_RAMP_RATE),
         }
     }
 }
@@ -41,8 +43,8 @@ impl Controller for LocalController {
     }
 
     #[inline]
-    fn step(&mut self, _seq: u64, _t: f64, input: &LawInput) -> Result<LawOutput, Unavailable> {
-        Ok(self.law.evaluate(input))
+    fn step(&mut self, seq: u64, t: f64, input: &LawInput) -> Result<LawOutput, Unavailable> {
+        Ok(self.stage.step(seq, t, &Sample::from(input)))
     }
 }
 

@@ -9,7 +9,8 @@
 
 use dsas_control::driver::DriverModel;
 use dsas_control::params::{DriverParams, VehicleParams};
-use dsas_control::LawInput;
+use dsas_control::safety::DEFAULT_RAMP_RATE;
+use dsas_control::{LawInput, TorqueRamp};
 use nalgebra::Vector6;
 use serde::Serialize;
 
@@ -97,7 +98,13 @@ pub struct Sample {
     pub lyapunov: f64,
     pub in_invariant_set: bool,
     pub controller_ok: bool,
+    /// The safety stage's fault code (`FaultCode::as_str`), `outage` when the controller did not
+    /// answer, empty when all is well.
     pub fault: &'static str,
+    /// The field the fault names, empty without one.
+    pub fault_field: &'static str,
+    /// The torque's rate was limited (the safety stage's ramp, or the client's on an outage).
+    pub ramping: bool,
     pub slip_front: f64,
     pub slip_rear: f64,
     pub force_front: f64,
@@ -112,12 +119,13 @@ pub struct Sample {
 pub struct RunStats {
     pub steps: u64,
     pub controller: String,
-    /// Steps with no controller output (T_c = 0 applied) and the first reason.
+    /// Steps with no controller output (the torque ramps to 0 at the safety stage's default rate) and the
+    /// first reason.
     pub outage_steps: u64,
     pub first_outage: Option<String>,
     /// Times the control source was re-established after a loss.
     pub reconnects: u64,
-    /// Steps on which the law's safety stage zeroed the assistance.
+    /// Steps on which the law's safety stage withheld the law (a fault; the torque on its ramp to 0).
     pub fault_steps: u64,
     pub wall_seconds: f64,
 }
@@ -177,6 +185,8 @@ pub fn run(
     };
     let y_front_arm = vp.front_axle_distance_m - vp.look_ahead_m;
     let mut la_guess: Option<f64> = None;
+    // An outage ramps the torque down (and the return up) as the safety stage does a fault.
+    let mut outage_ramp = TorqueRamp::new(DEFAULT_RAMP_RATE);
     for k in 0..steps {
         let t = k as f64 * dt;
         let m = measure(road, vp, &x, &mut hint, &mut la_hint, la_guess);
@@ -212,7 +222,12 @@ pub fn run(
         if law.fault.is_some() {
             stats.fault_steps += 1;
         }
-        let t_c = if ok { law.assist_torque } else { 0.0 };
+        let (t_c, client_ramping) = if ok {
+            outage_ramp.follow(law.assist_torque, dt)
+        } else {
+            let t_c = outage_ramp.fall(dt);
+            (t_c, t_c != 0.0)
+        };
         let wind = cfg.wind_n.at(t);
         let v_ref = cfg.speed.at(t, s);
         let drag = 0.5
@@ -261,7 +276,13 @@ pub fn run(
             lyapunov: law.lyapunov,
             in_invariant_set: law.in_invariant_set,
             controller_ok: ok,
-            fault: law.fault.map(|f| f.as_str()).unwrap_or(""),
+            fault: match law.fault {
+                Some(f) => f.code.as_str(),
+                None if !ok => dsas_control::FaultCode::Outage.as_str(),
+                None => "",
+            },
+            fault_field: law.fault.map_or("", |f| f.field),
+            ramping: law.ramping || client_ramping,
             slip_front: f.slip_front,
             slip_rear: f.slip_rear,
             force_front: f.force_front,

@@ -190,16 +190,10 @@ pub(crate) fn step_req(id: &str, seq: u64, y_l: f64) -> pb::StepRequest {
         gain_set_id: id.to_string(),
         seq,
         t: seq as f64 * 0.01,
-        state: Some(pb::VehicleState {
-            v_y: 0.01,
-            r: 0.002,
-            psi_l: 0.003,
-            y_l,
-            delta: 0.001,
-            delta_dot: 0.0,
-        }),
-        v_x: 20.0,
-        driver_torque: 0.5,
-        driver_state: 0.8,
+        state: Some((&[0.01, 0.002, 0.003, y_l, 0.001, 0.0]).into()),
+        v_x: Some(20.0),
+        driver_torque: Some(0.5),
+        driver_state: Some(0.8),
+        curvature: None,
     }
 }

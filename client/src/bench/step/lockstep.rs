@@ -66,16 +66,17 @@ pub(super) fn sample(seq: u64, v_x: f64) -> StepRequest {
         seq,
         t: seq as f64 * 1e-3,
         state: Some(VehicleState {
-            v_y: 0.05 * (ph + 0.1).sin(),
-            r: 0.02 * (ph + 0.3).sin(),
-            psi_l: 0.01 * (ph + 0.6).sin(),
-            y_l: 0.2 * (ph + 0.9).sin(),
-            delta: 0.005 * (ph + 1.2).sin(),
-            delta_dot: 0.01 * (ph + 0.2).cos(),
+            v_y: Some(0.05 * (ph + 0.1).sin()),
+            r: Some(0.02 * (ph + 0.3).sin()),
+            psi_l: Some(0.01 * (ph + 0.6).sin()),
+            y_l: Some(0.2 * (ph + 0.9).sin()),
+            delta: Some(0.005 * (ph + 1.2).sin()),
+            delta_dot: Some(0.01 * (ph + 0.2).cos()),
         }),
-        v_x,
-        driver_torque: (0.5 * ph + 0.4).sin(),
-        driver_state: 0.8,
+        v_x: Some(v_x),
+        driver_torque: Some((0.5 * ph + 0.4).sin()),
+        driver_state: Some(0.8),
+        curvature: None,
     }
 }
 
@@ -305,7 +306,8 @@ mod tests {
         for seq in 2..100 {
             let r = sample(seq, 17.0);
             let s = r.state.unwrap();
-            for v in [s.v_y, s.r, s.psi_l, s.y_l, s.delta, s.delta_dot, r.t] {
+            for v in [s.v_y, s.r, s.psi_l, s.y_l, s.delta, s.delta_dot, Some(r.t)] {
+                let v = v.expect("every entry present");
                 assert!(v.is_finite() && v != 0.0);
             }
             assert_eq!(sample(seq, 17.0).encoded_len(), n, "seq {seq}");
