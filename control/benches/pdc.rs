@@ -1,9 +1,11 @@
-//! PDC law (8), (15) with saturation, activity (11) and weighting (9): one evaluation.
+//! PDC law (8), (15) with saturation, activity (11) and weighting (9): one evaluation, bare and through
+//! the Step safety stage (input checks, sequence, output checks, ramp), side by side.
 //! `cargo bench -p dsas-control --bench pdc`
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dsas_control::{synthesize, LawInput, PdcLaw, Problem};
+use dsas_control::safety::{Sample, DEFAULT_RAMP_RATE};
+use dsas_control::{synthesize, LawInput, PdcLaw, Problem, SafetyStage};
 
 fn bench(c: &mut Criterion) {
     let mut p = Problem::default();
@@ -21,6 +23,16 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             input.state[3] += 1e-9; // defeat hoisting across iterations
             black_box(law.evaluate(black_box(&input)))
+        })
+    });
+    let mut stage = SafetyStage::new(law.clone(), DEFAULT_RAMP_RATE);
+    let mut sample = Sample::from(&input);
+    let mut seq = 0u64;
+    c.bench_function("safety_stage_step", |b| {
+        b.iter(|| {
+            seq += 1;
+            sample.state[3] = sample.state[3].map(|y| y + 1e-9);
+            black_box(stage.step(seq, seq as f64 * 1e-3, black_box(&sample)))
         })
     });
 }

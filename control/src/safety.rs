@@ -626,8 +626,8 @@ mod tests {
         assert_eq!(r.follow(7.25, 0.01), (7.25, false));
         assert_eq!(r.fall(0.1), 6.25);
         assert_eq!(r.follow(-1.0, 0.1), (5.25, true));
-        for _ in 0..5 {
-            r.follow(-1.0, 0.1);
+        for _ in 0..6 {
+            assert!(r.follow(-1.0, 0.1).1, "still limited");
         }
         assert_eq!(r.follow(-1.0, 0.1), (-1.0, false));
         assert_eq!(r.follow(9.0, 1e-3), (9.0, false), "released: no limit");

@@ -183,14 +183,14 @@ mod tests {
     #[test]
     fn request_carries_the_sample_both_ways() {
         let input = LawInput {
-            state: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+            state: [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
             v_x: 15.0,
             driver_torque: -0.5,
             driver_state: 0.25,
         };
         let r = pb::StepRequest::from_law_input("ab".into(), 7, 0.007, &input);
         assert_eq!((r.gain_set_id.as_str(), r.seq, r.t), ("ab", 7, 0.007));
-        assert_eq!(r.state.as_ref().unwrap().y_l, Some(4.0));
+        assert_eq!(r.state.as_ref().unwrap().y_l, Some(0.4));
         assert_eq!(r.sample(), Sample::from(&input));
         assert_eq!(r.sample().admit(), Ok(input));
         let none = pb::StepRequest {

@@ -311,9 +311,12 @@ mod tests {
     #[test]
     fn a_repeated_sample_is_stale_and_ramps() {
         let mut st = stage();
-        let first = evaluate(ID, &mut st, &req(1, 0.5));
-        let again = evaluate(ID, &mut st, &req(1, 0.5));
+        // u = -14 N m: more than the 5 N m one stale sample takes off (50 N m/s over 0.1 s).
+        let first = evaluate(ID, &mut st, &req(1, 1.4));
+        assert!(first.assist_torque.abs() > 10.0, "{first:?}");
+        let again = evaluate(ID, &mut st, &req(1, 1.4));
         assert_eq!(again.fault_code(), pb::FaultCode::StaleSample);
-        assert!(again.ramping && again.assist_torque.abs() < first.assist_torque.abs());
+        assert!(again.ramping, "{again:?}");
+        assert!((again.assist_torque.abs() - (first.assist_torque.abs() - 5.0)).abs() < 1e-12);
     }
 }
