@@ -223,8 +223,11 @@ done
 pass "Synthesize with key ${KEY:0:12}...: synthesised once, on $OWNER (${syn0[*]} -> ${syn1[*]}), then a cache hit there"
 
 read -r -a st0 <<<"$(counts dsas_step_streams_total)"
-step='{"gainSetId": "'$GAIN_SET_ID'", "seq": 1, "t": 0, "state": {"yL": 0.1}, "vX": 15, "driverTorque": 0, "driverState": 1}'
-call -H "dsas-routing-key: $KEY" -d "$step $step" Step >"$OUT/step.json" 2>&1 \
+# Every measurement present (absent ones are MISSING_INPUT faults), seq and t increasing.
+state='"state": {"vY": 0, "r": 0, "psiL": 0, "yL": 0.1, "delta": 0, "deltaDot": 0}, "vX": 15, "driverTorque": 0, "driverState": 1'
+step1='{"gainSetId": "'$GAIN_SET_ID'", "seq": 1, "t": 0, '$state'}'
+step2='{"seq": 2, "t": 0.001, '$state'}'
+call -H "dsas-routing-key: $KEY" -d "$step1 $step2" Step >"$OUT/step.json" 2>&1 \
   || { cat "$OUT/step.json" >&2; fail "Step through the proxy"; }
 torques=$(grep -c '"assistTorque"' "$OUT/step.json" || true)
 read -r -a st1 <<<"$(counts dsas_step_streams_total)"
