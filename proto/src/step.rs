@@ -82,11 +82,12 @@ impl pb::StepResponse {
 
     /// The fault of this reply, if any.
     pub fn law_fault(&self) -> Result<Option<Fault>, StepDecodeError> {
-        let code = match pb::FaultCode::try_from(self.fault_code) {
-            Ok(pb::FaultCode::None) => return Ok(None),
-            Ok(c) => control_code(c),
-            Err(_) => return Err(StepDecodeError::FaultCode(self.fault_code)),
-        };
+        if self.fault_code == pb::FaultCode::None as i32 {
+            return Ok(None);
+        }
+        // The proto's numbers are the control's (`every_fault_code_round_trips`).
+        let code = FaultCode::from_number(self.fault_code)
+            .ok_or(StepDecodeError::FaultCode(self.fault_code))?;
         let field = field_name(&self.fault_field)
             .ok_or_else(|| StepDecodeError::FaultField(self.fault_field.clone()))?;
         Ok(Some(Fault::new(code, field)))
@@ -104,20 +105,6 @@ pub fn fault_code(c: FaultCode) -> pb::FaultCode {
         FaultCode::StaleSample => pb::FaultCode::StaleSample,
         FaultCode::GainSetMismatch => pb::FaultCode::GainSetMismatch,
         FaultCode::Outage => pb::FaultCode::Outage,
-    }
-}
-
-/// The fault code of a proto code other than `None`.
-fn control_code(c: pb::FaultCode) -> FaultCode {
-    match c {
-        pb::FaultCode::NonFiniteInput => FaultCode::NonFiniteInput,
-        pb::FaultCode::ImplausibleInput => FaultCode::ImplausibleInput,
-        pb::FaultCode::MissingInput => FaultCode::MissingInput,
-        pb::FaultCode::SpeedOutsidePremise => FaultCode::SpeedOutsidePremise,
-        pb::FaultCode::NonFiniteOutput => FaultCode::NonFiniteOutput,
-        pb::FaultCode::StaleSample => FaultCode::StaleSample,
-        pb::FaultCode::GainSetMismatch => FaultCode::GainSetMismatch,
-        pb::FaultCode::Outage | pb::FaultCode::None => FaultCode::Outage,
     }
 }
 
@@ -207,7 +194,7 @@ mod tests {
         for c in FaultCode::ALL {
             let p = fault_code(c);
             assert_eq!(p as i32, c as i32, "the proto's numbers are the control's");
-            assert_eq!(control_code(p), c);
+            assert_eq!(FaultCode::from_number(p as i32), Some(c));
         }
     }
 

@@ -164,12 +164,9 @@ check "mass_kg = -1 fails" test "$BAD_RC" != 0
 check "mass_kg = -1 is InvalidArgument" grep -q 'Code: InvalidArgument' "$TMP/bad.out"
 check "the message names vehicle.mass_kg" grep -q 'vehicle.mass_kg must be finite and > 0' "$TMP/bad.out"
 
-# -- a two-message Step -----------------------------------------------------------------------------
-STATE='"state":{"vY":0.01,"r":0.002,"psiL":0.003,"yL":0.2,"delta":0.001,"deltaDot":0}'
-printf '{"gainSetId":"%s","seq":1,"t":0.0,%s,"vX":20,"driverTorque":0.5,"driverState":0.8}\n{"seq":2,"t":0.01,%s,"vX":20,"driverTorque":0.5,"driverState":0.8}\n' \
-    "$ID" "$STATE" "$STATE" >"$TMP/step.in"
-G -d @ "$ADDR" dsas.v1.SharedControl/Step <"$TMP/step.in" >"$TMP/step.out"
-python3 - "$TMP/step.out" >"$TMP/step.summary" <<'PY'
+# The messages grpcurl prints for a stream (concatenated JSON objects), as one JSON list.
+messages() {
+    python3 - "$1" <<'PY'
 import json, sys
 text = open(sys.argv[1]).read()
 dec = json.JSONDecoder()
@@ -180,12 +177,24 @@ while i < len(text):
         continue
     m, i = dec.raw_decode(text, i)
     msgs.append(m)
+print(json.dumps(msgs))
+PY
+}
+
+# -- a two-message Step -----------------------------------------------------------------------------
+STATE='"state":{"vY":0.01,"r":0.002,"psiL":0.003,"yL":0.2,"delta":0.001,"deltaDot":0}'
+printf '{"gainSetId":"%s","seq":1,"t":0.0,%s,"vX":20,"driverTorque":0.5,"driverState":0.8}\n{"seq":2,"t":0.01,%s,"vX":20,"driverTorque":0.5,"driverState":0.8}\n' \
+    "$ID" "$STATE" "$STATE" >"$TMP/step.in"
+G -d @ "$ADDR" dsas.v1.SharedControl/Step <"$TMP/step.in" >"$TMP/step.out"
+messages "$TMP/step.out" | python3 -c '
+import json, sys
+msgs = json.load(sys.stdin)
 print(len(msgs))
 print(" ".join(str(m.get("seq")) for m in msgs))
 print(" ".join(str(len(m.get("memberships", []))) for m in msgs))
 print(" ".join(repr(m.get("fault", "")) for m in msgs))
 print(all(m.get("assistTorque", 0) != 0 for m in msgs))
-PY
+' >"$TMP/step.summary"
 check "Step answers two messages" test "$(sed -n 1p "$TMP/step.summary")" = 2
 check "Step echoes seq 1 2" test "$(sed -n 2p "$TMP/step.summary")" = "1 2"
 check "Step reports 8 memberships each" test "$(sed -n 3p "$TMP/step.summary")" = "8 8"
@@ -197,20 +206,12 @@ HUGE='"state":{"vY":1.7976931348623157e308,"r":0,"psiL":0,"yL":0,"delta":-1.7976
 printf '{"gainSetId":"%s","seq":1,"t":0.0,%s,"vX":20,"driverTorque":0,"driverState":1}\n{"seq":2,"t":0.01,%s,"vX":20,"driverTorque":0.5}\n{"seq":2,"t":0.02,%s,"vX":20,"driverTorque":0.5,"driverState":0.8}\n' \
     "$ID" "$HUGE" "$STATE" "$STATE" >"$TMP/fault.in"
 G -d @ "$ADDR" dsas.v1.SharedControl/Step <"$TMP/fault.in" >"$TMP/fault.out"
-python3 - "$TMP/fault.out" >"$TMP/fault.summary" <<'PY'
+messages "$TMP/fault.out" | python3 -c '
 import json, sys
-text = open(sys.argv[1]).read()
-dec = json.JSONDecoder()
-i, msgs = 0, []
-while i < len(text):
-    if text[i].isspace():
-        i += 1
-        continue
-    m, i = dec.raw_decode(text, i)
-    msgs.append(m)
+msgs = json.load(sys.stdin)
 for m in msgs:
     print(m.get("faultCode", ""), m.get("faultField", ""), m.get("assistTorque", 0))
-PY
+' >"$TMP/fault.summary"
 check "a 1.8e308 state is an implausible input with no torque" \
     test "$(sed -n 1p "$TMP/fault.summary")" = "FAULT_CODE_IMPLAUSIBLE_INPUT state.v_y 0"
 check "an absent driverState is a missing input, not DS = 0" \
