@@ -77,6 +77,16 @@ pub fn canonical_bytes(p: &Problem) -> Vec<u8> {
     e.fs(&s.state_scaling);
     let w = &s.weighting;
     e.fs(&[w.omega_1, w.omega_2, w.omega_3, w.mu_min]);
+    // dsas-theorem1/3: the curve fields.
+    e.f(s.lateral_accel_max_mps2);
+    match s.lateral_jerk_bound_mps3 {
+        None => e.0.push(0),
+        Some(j) => {
+            e.0.push(1);
+            e.f(j);
+        }
+    }
+    e.f(s.longitudinal_accel_max_mps2);
     e.0
 }
 

@@ -28,6 +28,19 @@ pub enum ControlError {
         max_wind_bound_n: f64,
     },
 
+    /// A curve channel's explicit bound is at or beyond what Theorem 1 admits (docs/theorem1.md, "Bounds").
+    #[error(
+        "design infeasible: {field} asks for a bound of {bound:.4}; the largest admissible is {capacity:.4}"
+    )]
+    InfeasibleCurve {
+        /// The design field, e.g. `design.lateral_jerk_bound_mps3`.
+        field: String,
+        /// The bound asked for.
+        bound: f64,
+        /// The largest admissible bound over the `tau_1` candidates.
+        capacity: f64,
+    },
+
     /// The solver returned a point that does not pass the independent verification.
     #[error("solution failed verification: {0}")]
     VerificationFailed(String),

@@ -70,6 +70,12 @@ pub struct TauTrial {
     pub gamma_status: String,
     /// Its solution passed [`crate::verify`].
     pub verified: bool,
+    /// The largest admissible lateral jerk bound at this `tau_1` (0: channel not designed), m/s^3.
+    #[serde(default)]
+    pub jerk_capacity_mps3: f64,
+    /// The largest admissible speed-change bound at this `tau_1` (0: channel not designed).
+    #[serde(default)]
+    pub speed_change_capacity: f64,
 }
 
 /// Solver statistics of the whole synthesis.
@@ -119,8 +125,11 @@ pub struct CertificateData {
     pub x32: Vec<f64>,
     /// `X33_j` of (21), one per rule `j`.
     pub x33: Vec<f64>,
-    /// `tau_2` of (19).
+    /// `tau_2` of (19) (the wind's multiplier).
     pub tau2: f64,
+    /// `tau_2,k` of the curve channels (jerk, then speed change, those designed).
+    #[serde(default)]
+    pub tau2_channels: Vec<f64>,
     /// `gamma` of (20).
     pub gamma: f64,
 }
@@ -180,6 +189,34 @@ pub struct GainSet {
     pub wind_bound_source: String,
     /// Largest admissible wind bound over the `tau_1` candidates, N.
     pub wind_capacity_n: f64,
+    /// `a_max` of the design, m/s^2: the curvature the feedforward and the certificate cover is
+    /// `|kappa| <= a_max / v_x^2`. 0 (also for gain sets older than `dsas-theorem1/3`): no feedforward.
+    #[serde(default)]
+    pub lateral_accel_max_mps2: f64,
+    /// Feedforward budget `F = a_max max_v |t(v)/v^2|`, N m (docs/theorem1.md, "Budget").
+    #[serde(default)]
+    pub feedforward_budget_nm: f64,
+    /// The feedback's share of the input bound in (17), `u_max - F / mu_hi`, N m.
+    #[serde(default)]
+    pub feedback_input_budget_nm: f64,
+    /// The lateral jerk bound `|d a_y/dt|` the gains are guaranteed for, m/s^3 (0: channel not designed).
+    #[serde(default)]
+    pub lateral_jerk_bound_mps3: f64,
+    /// `design` (set by the request) or `capacity` (a fraction of its capacity: docs/theorem1.md,
+    /// "Bounds"); empty when the channel is not designed.
+    #[serde(default)]
+    pub lateral_jerk_bound_source: String,
+    /// Largest admissible jerk bound at the chosen `tau_1`, with the channels the request sets at their
+    /// bounds and the others at 0, m/s^3.
+    #[serde(default)]
+    pub lateral_jerk_capacity_mps3: f64,
+    /// The bound of the speed-change channel `|dv_x/dt a_y|`, m^2/s^4 (0: channel not designed).
+    #[serde(default)]
+    pub speed_change_bound: f64,
+    /// Largest admissible speed-change bound at the chosen `tau_1`, with the channels the request sets at
+    /// their bounds and the others at 0.
+    #[serde(default)]
+    pub speed_change_capacity: f64,
     /// What the independent verification measured.
     pub verification: Verification,
     /// How the solver got there.

@@ -1,7 +1,17 @@
 //! The control law served per Step: driver activity (11), weighting (9), memberships (13), the PDC law
-//! (15), saturation and `T_c = mu(theta_d) sat(u)` (8). No allocation. The law trusts its input: samples
-//! from outside reach it only through [`crate::safety::SafetyStage`], which checks them and its output.
+//! (15) on the error to the cornering equilibrium, saturation and `T_c = T_ff + mu(theta_d) sat_L(u)`
+//! (8c). No allocation. The law trusts its input: samples from outside reach it only through
+//! [`crate::safety::SafetyStage`], which checks them and its output.
+//!
+//! **(8c)**, docs/theorem1.md "The law in a curve": with the measured mean lane curvature `kappa`
+//! ([`crate::cornering`]), `e = x - kappa g(v_x)`, `T_ff = clamp(kappa t(v_x), -F, F)`, the feedback
+//! saturation level `L = u_max - |T_ff| / mu_hi` and `T_c = T_ff + mu sat_L(sum eta_i K_i e)`.
+//! `mu` does not weight `T_ff`: the feedforward is the road's torque (what holds the car on the curve with
+//! the model driver in the loop), not authority taken from the driver, so a driver who takes the curve is
+//! helped rather than opposed, and `mu` shares only the correction. `|T_c| <= |T_ff| + mu_hi L = mu_hi
+//! u_max`, and `T_c` is clamped to `u_max` besides. `kappa = 0` takes the paper's path, bit for bit.
 
+use crate::cornering::{Equilibrium, Feedforward};
 use crate::gainset::GainSet;
 use crate::params::{DriverParams, WeightingParams};
 use crate::polytope::{Premises, R};
@@ -18,6 +28,9 @@ pub struct LawInput {
     pub driver_torque: f64,
     /// Driver-state monitor output `DS`, in `[0, 1]`.
     pub driver_state: f64,
+    /// Mean lane curvature over the look-ahead window, 1/m, > 0 to the left ([`crate::cornering`]);
+    /// 0 on a straight road.
+    pub curvature: f64,
 }
 
 /// One evaluation of the law.
@@ -37,10 +50,15 @@ pub struct LawOutput {
     pub theta_d: f64,
     /// The memberships `eta_i` of (13).
     pub memberships: [f64; R],
-    /// `x' P x`.
+    /// `e' P e` with `e = x - x_ss` (`x' P x` on a straight road).
     pub lyapunov: f64,
-    /// `x' P x <= 1`.
+    /// `e' P e <= 1`.
     pub in_invariant_set: bool,
+    /// The feedforward part `T_ff` of `T_c` (8c), N m (0 on a straight road).
+    pub feedforward: f64,
+    /// `|kappa| > kappa_max(v_x) = a_max / v_x^2`: the law answers (the feedforward clamped to its
+    /// budget) but the gain set's certificate does not cover this sample.
+    pub beyond_curvature_bound: bool,
     /// Why the safety stage withheld the law's torque, if it did (every other output is then 0).
     pub fault: Option<Fault>,
     /// The safety stage limits the torque's rate: on its ramp to zero on a fault, or back to the law's
@@ -177,6 +195,12 @@ pub struct PdcLaw {
     premises: Premises,
     u_max: f64,
     pre: Precomputed,
+    // (8c)
+    equilibrium: Equilibrium,
+    feedforward: Feedforward,
+    feedforward_budget: f64,
+    lateral_accel_max: f64,
+    inv_mu_hi: f64,
 }
 
 impl PdcLaw {
@@ -192,6 +216,12 @@ impl PdcLaw {
             premises,
             u_max: d.u_max_nm,
             pre: Precomputed::new(&premises, &d.weighting, &g.problem.driver),
+            equilibrium: Equilibrium::new(&g.problem.vehicle),
+            feedforward: Feedforward::new(&g.problem.vehicle, &g.problem.driver),
+            // The gain set's own figures: one older than dsas-theorem1/3 has 0, i.e. no feedforward.
+            feedforward_budget: g.feedforward_budget_nm,
+            lateral_accel_max: g.lateral_accel_max_mps2,
+            inv_mu_hi: 1.0 / premises.mu_hi,
         }
     }
 
@@ -210,7 +240,22 @@ impl PdcLaw {
     /// premise range: [`crate::safety::SafetyStage`] checks that and the output's finiteness).
     #[inline]
     pub fn evaluate(&self, input: &LawInput) -> LawOutput {
-        let x = &input.state;
+        let kappa = input.curvature;
+        let mut e = input.state;
+        let mut t_ff = 0.0;
+        // A gain set without a feedforward budget (a_max = 0, or older than dsas-theorem1/3) covers
+        // straight roads only: it ignores the curvature (and flags it, below).
+        if kappa != 0.0 && self.feedforward_budget > 0.0 {
+            let g = self.equilibrium.direction(input.v_x);
+            for (ek, gk) in e.iter_mut().zip(g) {
+                *ek -= kappa * gk;
+            }
+            t_ff = self
+                .feedforward
+                .torque(input.v_x, kappa)
+                .clamp(-self.feedforward_budget, self.feedforward_budget);
+        }
+        let x = &e;
         let th = self.pre.theta_d(input.driver_torque, input.driver_state);
         let m = self.pre.mu(th);
         let eta = self.pre.memberships(input.v_x, m);
@@ -224,21 +269,34 @@ impl PdcLaw {
                     + k[4] * x[4]
                     + k[5] * x[5]);
         }
-        let u_sat = u.clamp(-self.u_max, self.u_max);
+        // The feedback's saturation level L = (mu_hi u_max - |T_ff|) / mu_hi (8c).
+        let level = if t_ff == 0.0 {
+            self.u_max
+        } else {
+            self.u_max - t_ff.abs() * self.inv_mu_hi
+        };
+        let u_sat = u.clamp(-level, level);
         let mut v = 0.0;
         for (xi, p_row) in x.iter().zip(&self.p) {
             v += xi * p_row.iter().zip(x).map(|(p, xj)| p * xj).sum::<f64>();
         }
+        let assist_torque = if t_ff == 0.0 {
+            m * u_sat
+        } else {
+            (t_ff + m * u_sat).clamp(-self.u_max, self.u_max)
+        };
         LawOutput {
-            assist_torque: m * u_sat,
+            assist_torque,
             u,
             u_sat,
-            saturated: u.abs() > self.u_max,
+            saturated: u.abs() > level,
             mu: m,
             theta_d: th,
             memberships: eta,
             lyapunov: v,
             in_invariant_set: v <= 1.0,
+            feedforward: t_ff,
+            beyond_curvature_bound: kappa.abs() * input.v_x * input.v_x > self.lateral_accel_max,
             fault: None,
             ramping: false,
         }
@@ -296,6 +354,198 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// A gain set with arbitrary (not synthesised) gains and `P`: the law's arithmetic does not depend on
+    /// where they come from.
+    fn test_gain_set(budget: f64) -> GainSet {
+        use crate::gainset::Matrix;
+        GainSet {
+            gains: Matrix::from_fn(R, 6, |i, j| {
+                [-3.0, -20.0, -60.0, -8.0, -150.0, -2.0][j] * (1.0 + 0.1 * i as f64)
+            }),
+            lyapunov_p: Matrix::from_fn(6, 6, |i, j| if i == j { 2.0 + i as f64 } else { 0.3 }),
+            lateral_accel_max_mps2: DesignSpec::default().lateral_accel_max_mps2,
+            feedforward_budget_nm: budget,
+            ..Default::default()
+        }
+    }
+
+    /// The law as it was before curves (dsas-theorem1/2), for the bit-for-bit comparison.
+    fn straight_law(law: &PdcLaw, input: &LawInput) -> LawOutput {
+        if let Some(f) = law.fault(input) {
+            return LawOutput {
+                fault: Some(f),
+                ..Default::default()
+            };
+        }
+        let x = &input.state;
+        let th = law.pre.theta_d(input.driver_torque, input.driver_state);
+        let m = law.pre.mu(th);
+        let eta = law.pre.memberships(input.v_x, m);
+        let mut u = 0.0;
+        for (e, k) in eta.iter().zip(&law.gains) {
+            u += e
+                * (k[0] * x[0]
+                    + k[1] * x[1]
+                    + k[2] * x[2]
+                    + k[3] * x[3]
+                    + k[4] * x[4]
+                    + k[5] * x[5]);
+        }
+        let u_sat = u.clamp(-law.u_max, law.u_max);
+        let mut v = 0.0;
+        for (xi, p_row) in x.iter().zip(&law.p) {
+            v += xi * p_row.iter().zip(x).map(|(p, xj)| p * xj).sum::<f64>();
+        }
+        LawOutput {
+            assist_torque: m * u_sat,
+            u,
+            u_sat,
+            saturated: u.abs() > law.u_max,
+            mu: m,
+            theta_d: th,
+            memberships: eta,
+            lyapunov: v,
+            in_invariant_set: v <= 1.0,
+            feedforward: 0.0,
+            beyond_curvature_bound: false,
+            fault: None,
+        }
+    }
+
+    /// A deterministic spread of samples (a linear congruential sequence), saturating ones included.
+    fn samples(n: usize) -> Vec<LawInput> {
+        let mut s: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| LawInput {
+                state: std::array::from_fn(|k| (next() - 0.5) * [1.0, 0.6, 0.2, 3.0, 0.05, 0.3][k]),
+                v_x: 9.0 + 16.0 * next(),
+                driver_torque: (next() - 0.5) * 12.0,
+                driver_state: next(),
+                curvature: 0.0,
+            })
+            .collect()
+    }
+
+    fn same_bits(a: &LawOutput, b: &LawOutput) -> bool {
+        let f = |x: f64| x.to_bits();
+        f(a.assist_torque) == f(b.assist_torque)
+            && f(a.u) == f(b.u)
+            && f(a.u_sat) == f(b.u_sat)
+            && f(a.mu) == f(b.mu)
+            && f(a.theta_d) == f(b.theta_d)
+            && f(a.lyapunov) == f(b.lyapunov)
+            && f(a.feedforward) == f(b.feedforward)
+            && a.memberships.map(f) == b.memberships.map(f)
+            && (
+                a.saturated,
+                a.in_invariant_set,
+                a.fault,
+                a.beyond_curvature_bound,
+            ) == (
+                b.saturated,
+                b.in_invariant_set,
+                b.fault,
+                b.beyond_curvature_bound,
+            )
+    }
+
+    #[test]
+    fn zero_curvature_is_the_papers_law_bit_for_bit() {
+        for budget in [0.0, 9.1] {
+            let law = PdcLaw::from_gain_set(&test_gain_set(budget));
+            let mut saturated = 0;
+            for mut input in samples(20_000) {
+                for kappa in [0.0, -0.0] {
+                    input.curvature = kappa;
+                    let (a, b) = (law.evaluate(&input), straight_law(&law, &input));
+                    assert!(same_bits(&a, &b), "{input:?}: {a:?} vs {b:?}");
+                    saturated += a.saturated as usize;
+                }
+            }
+            assert!(
+                saturated > 100,
+                "the samples must saturate too: {saturated}"
+            );
+        }
+    }
+
+    #[test]
+    fn curve_law_holds_the_equilibrium_and_the_torque_bound() {
+        use crate::cornering::{equilibrium, feedforward_budget, Feedforward};
+        let p = crate::params::Problem::default();
+        let d = &p.design;
+        let budget = feedforward_budget(
+            &p.vehicle,
+            &p.driver,
+            d.speed_min_mps,
+            d.speed_max_mps,
+            d.lateral_accel_max_mps2,
+        );
+        let g = test_gain_set(budget);
+        let law = PdcLaw::from_gain_set(&g);
+        let ff = Feedforward::new(&g.problem.vehicle, &g.problem.driver);
+        let a_max = g.lateral_accel_max_mps2;
+        let u_max = g.problem.design.u_max_nm;
+        let mut beyond = 0;
+        for (n, mut input) in samples(5_000).into_iter().enumerate() {
+            let v = input.v_x;
+            // |a_y| up to twice a_max: inside and beyond the design's curvature bound.
+            input.curvature = (n as f64 / 2500.0 - 1.0) * 2.0 * a_max / (v * v);
+            let out = law.evaluate(&input);
+            assert!(out.fault.is_none());
+            assert!(out.assist_torque.abs() <= u_max, "{input:?}: {out:?}");
+            let inside = input.curvature.abs() * v * v <= a_max;
+            assert_eq!(out.beyond_curvature_bound, !inside);
+            beyond += !inside as usize;
+            let t_ff = ff.torque(v, input.curvature);
+            if inside {
+                assert!(
+                    (out.feedforward - t_ff).abs() <= 1e-12 * t_ff.abs().max(1.0),
+                    "{out:?} vs {t_ff}"
+                );
+            } else {
+                assert!(out.feedforward.abs() <= budget && out.feedforward * t_ff >= 0.0);
+            }
+            // mu weights the feedback only, saturated at L = u_max - |T_ff| / mu_hi.
+            let level = u_max - out.feedforward.abs() / g.problem.design.mu_hi;
+            assert!(out.u_sat.abs() <= level);
+            let fb = out.assist_torque - out.feedforward;
+            assert!((fb - out.mu * out.u_sat).abs() < 1e-12, "{out:?}");
+            // At the cornering equilibrium the error is zero: the torque is the feedforward alone.
+            let mut at = input;
+            at.state = equilibrium(&g.problem.vehicle, v, input.curvature).into();
+            let o = law.evaluate(&at);
+            assert!(o.u.abs() < 1e-9 && o.lyapunov < 1e-18, "{o:?}");
+            assert!((o.assist_torque - o.feedforward).abs() < 1e-9);
+        }
+        assert!(beyond > 1000);
+        let mut bad = samples(1)[0];
+        bad.curvature = f64::NAN;
+        assert_eq!(law.evaluate(&bad).fault, Some(Fault::NonFiniteCurvature));
+    }
+
+    #[test]
+    fn a_gain_set_without_a_feedforward_budget_is_the_straight_law_and_flags_curves() {
+        let g = GainSet {
+            lateral_accel_max_mps2: 0.0,
+            ..test_gain_set(0.0)
+        };
+        let law = PdcLaw::from_gain_set(&g);
+        for mut input in samples(200) {
+            input.curvature = 1.0 / 300.0;
+            let mut out = law.evaluate(&input);
+            assert!(out.beyond_curvature_bound);
+            out.beyond_curvature_bound = false;
+            assert!(same_bits(&out, &straight_law(&law, &input)));
         }
     }
 }

@@ -8,13 +8,14 @@
 //! | [`vehicle`] | (1)-(3) |
 //! | [`driver`] | (4)-(6), sign corrected |
 //! | [`closed_loop`] | (7): the driver in the loop |
+//! | [`cornering`] | (1c) road curvature, the cornering equilibrium (E1), feedforward (E2), curve channels (E3) |
 //! | [`activity`] | (11) |
 //! | [`weighting`] | (9) |
 //! | [`polytope`] | (12)-(13), (23) |
 //! | [`theorem1`] | (17)-(22) |
 //! | [`verify`] | independent check of (17)-(21), (16), frozen-loop stability |
 //! | [`synthesis`] | `tau_1` search, wind capacity, the gain set |
-//! | [`law`] | (8), (15), `sat` |
+//! | [`law`] | (8), (8c), (15), `sat` |
 //! | [`safety`] | the safety stage before and after the law: admissible inputs, faults, ramps |
 //! | [`retarget`] | the law-only parameters of (11) |
 
@@ -23,6 +24,7 @@
 pub mod activity;
 pub mod canonical;
 pub mod closed_loop;
+pub mod cornering;
 pub mod driver;
 pub mod error;
 pub mod gainset;

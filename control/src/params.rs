@@ -173,6 +173,16 @@ pub struct DesignSpec {
     pub wind_bound_n: Option<f64>,
     /// Disturbance level [rho] of (14) and (19).
     pub disturbance_level: f64,
+    /// Largest lateral acceleration `a_max` of the curves the design covers, m/s^2: the feedforward budget
+    /// is sized for `|kappa| <= kappa_max(v_x) = a_max / v_x^2` (docs/theorem1.md, "Curves"). 0: straight
+    /// roads only (the problem of `dsas-theorem1/2`).
+    pub lateral_accel_max_mps2: f64,
+    /// Bound of the lateral jerk `d a_y/dt` (a clothoid entry at constant speed: `v_x^3 dkappa/ds`), m/s^3.
+    /// `None`: 47.5 % of its capacity. Ignored when `lateral_accel_max_mps2` is 0.
+    pub lateral_jerk_bound_mps3: Option<f64>,
+    /// Largest `|dv_x/dt|` while cornering, m/s^2: the speed-change channel is bounded by
+    /// `|dv_x/dt a_y| <= longitudinal_accel_max_mps2 * lateral_accel_max_mps2`. 0 drops the channel.
+    pub longitudinal_accel_max_mps2: f64,
     /// State constraints (24).
     pub constraints: StateConstraints,
     /// Decay-rate candidates [tau_1] of Property 2; the best verified gamma wins.
@@ -195,6 +205,9 @@ impl Default for DesignSpec {
             u_max_nm: 15.0,
             wind_bound_n: None,
             disturbance_level: 1.0,
+            lateral_accel_max_mps2: 1.25,
+            lateral_jerk_bound_mps3: None,
+            longitudinal_accel_max_mps2: 0.05,
             constraints: StateConstraints::default(),
             tau_1_candidates: vec![0.3, 0.5, 0.8],
             lmi_margin: 1e-6,

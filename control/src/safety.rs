@@ -229,7 +229,7 @@ impl From<&LawInput> for Sample {
             v_x: Some(i.v_x),
             driver_torque: Some(i.driver_torque),
             driver_state: Some(i.driver_state),
-            curvature: None,
+            curvature: Some(i.curvature),
         }
     }
 }
@@ -258,14 +258,18 @@ impl Sample {
         let v_x = admit(self.v_x, &PLAUSIBLE[6])?;
         let driver_torque = admit(self.driver_torque, &PLAUSIBLE[7])?;
         let driver_state = admit(self.driver_state, &PLAUSIBLE[8])?;
-        if let Some(k) = self.curvature {
-            admit(Some(k), &PLAUSIBLE[9])?;
-        }
+        // An absent curvature is a straight road by definition (the proto documents it), not a default
+        // that hides a missing measurement.
+        let curvature = match self.curvature {
+            Some(k) => admit(Some(k), &PLAUSIBLE[9])?,
+            None => 0.0,
+        };
         Ok(LawInput {
             state,
             v_x,
             driver_torque,
             driver_state,
+            curvature,
         })
     }
 }

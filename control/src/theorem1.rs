@@ -15,6 +15,22 @@ pub enum Objective {
     /// The wind capacity: the largest wind bound `f` for which (17)-(19) and (21) hold ((20) only bounds
     /// `gamma`, which is free); the instance's `wind_n` is the normalisation `f_ref`.
     WindCapacity,
+    /// The capacity of curve channel `k` of [`Instance::channels`], like [`Objective::WindCapacity`]:
+    /// its `bound` is the normalisation, the other channels and the wind stay at their bounds.
+    ChannelCapacity(usize),
+}
+
+/// A disturbance channel of the error dynamics beyond the wind (docs/theorem1.md, "Channels"): a signal
+/// `|w| <= bound` entering `de/dt` through a speed-dependent direction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Channel {
+    /// The design field that sets its bound (named by [`ControlError::InfeasibleCurve`]).
+    pub field: &'static str,
+    /// `dirs[t][i]`: the direction per unit signal at vertex `t` of the speed triangle and rule `i`
+    /// (its `v` and `1/v` parts at the rule's vertex, its `1/v^2`, `1/v^3` parts at the triangle's).
+    pub dirs: Vec<[Vector6<f64>; R]>,
+    /// The bound designed for ([`Objective::Gamma`]) or the normalisation of its capacity.
+    pub bound: f64,
 }
 
 /// One instance of Theorem 1: the data every LMI is built from, in original coordinates.
@@ -42,6 +58,32 @@ pub struct Instance {
     pub wind_n: f64,
     /// What is optimised.
     pub objective: Objective,
+    /// The curve channels; empty: the wind-only problem of `dsas-theorem1/2`, solved by the reduced path
+    /// with `tau_2` fixed.
+    pub channels: Vec<Channel>,
+}
+
+impl Instance {
+    /// Disturbance columns of (21): the wind and then the channels.
+    pub fn n_columns(&self) -> usize {
+        1 + self.channels.len()
+    }
+
+    /// Vertices of the speed triangle used (1 when there are no channels).
+    pub fn n_triangle(&self) -> usize {
+        self.channels.first().map_or(1, |c| c.dirs.len())
+    }
+
+    /// Column `k` at triangle vertex `t` and rule `i`, in original coordinates and scaled by its bound:
+    /// `B_w f` for the wind (`k = 0`), `bound d_k` for channel `k - 1`.
+    pub fn column(&self, k: usize, t: usize, i: usize) -> Vector6<f64> {
+        if k == 0 {
+            self.b_w * self.wind_n
+        } else {
+            let c = &self.channels[k - 1];
+            c.dirs[t][i] * c.bound
+        }
+    }
 }
 
 /// The decision variables of Theorem 1 in original state coordinates (disturbance normalised by the
@@ -68,8 +110,10 @@ pub struct Certificate {
     pub x32: [f64; R],
     /// `X33_j` of (21).
     pub x33: [f64; R],
-    /// `tau_2` (for [`Objective::WindCapacity`]: `sigma`).
+    /// `tau_2` of the wind (for [`Objective::WindCapacity`]: `sigma`).
     pub tau_2: f64,
+    /// `tau_2,k` of the curve channels (box S-procedure, one multiplier per channel); empty without.
+    pub tau_2_channels: Vec<f64>,
     /// `gamma` (absent for [`Objective::WindCapacity`]).
     pub gamma: Option<f64>,
 }
@@ -81,6 +125,8 @@ struct Layout {
     x: usize,
     per_j: usize,
     per_i: usize,
+    /// First of the `(tau_2,k, z_k)` pairs of the channel path (none on the reduced path).
+    mult: usize,
     last: usize,
     n: usize,
 }
@@ -89,17 +135,30 @@ const PER_J: usize = 8; // S, X31 (6), X33: the slacks of the z row are not vari
 const PER_I: usize = 12; // V (6), W (6)
 
 impl Layout {
-    fn new() -> Self {
+    /// `columns` multiplier pairs (0: the reduced wind-only path).
+    fn new(columns: usize) -> Self {
         let per_j = 21;
         let per_i = per_j + R * PER_J;
-        let last = per_i + R * PER_I;
+        let mult = per_i + R * PER_I;
+        let last = mult + 2 * columns;
         Self {
             x: 0,
             per_j,
             per_i,
+            mult,
             last,
             n: last + 1,
         }
+    }
+    /// Multiplier pairs of the layout (0 on the reduced path).
+    fn n_multipliers(&self) -> usize {
+        (self.last - self.mult) / 2
+    }
+    fn tau(&self, k: usize) -> usize {
+        self.mult + 2 * k
+    }
+    fn z(&self, k: usize) -> usize {
+        self.mult + 2 * k + 1
     }
     fn s(&self, j: usize) -> usize {
         self.per_j + j * PER_J
@@ -218,12 +277,24 @@ fn wind_outer(sc: &Scaled) -> DMatrix<f64> {
     &b * b.transpose()
 }
 
+/// The column of the capacity problem (0 = wind), if `inst` is one.
+fn capacity_column(inst: &Instance) -> Option<usize> {
+    match inst.objective {
+        Objective::Gamma => None,
+        Objective::WindCapacity => Some(0),
+        Objective::ChannelCapacity(k) => Some(k + 1),
+    }
+}
+
 /// Build the conic problem of `inst`; returns it with its objective vector.
 fn build(inst: &Instance) -> (ConicBuilder, Vec<f64>, Layout) {
-    let l = Layout::new();
+    let l = Layout::new(if inst.channels.is_empty() {
+        0
+    } else {
+        inst.n_columns()
+    });
     let sc = Scaled::new(inst);
     let eps = inst.margin;
-    let tau_2 = tau_2_max(inst);
     let mut cb = ConicBuilder::new(l.n);
     let x = AffineMatrix::symmetric_variable(6, l.x);
 
@@ -265,18 +336,35 @@ fn build(inst: &Instance) -> (ConicBuilder, Vec<f64>, Layout) {
         ]);
         cb.psd(m.add_identity(-eps));
     }
-    // (21), each as -(Q + beta^2 / (beta tau_2 - eps) s b b^T) - eps I >= 0 (see `psi`), where s = 1 for
-    // gamma (b at the design wind) and s = t = (f / f_ref)^2 for the capacity (b at f_ref).
-    let bb = wind_outer(&sc);
+    if inst.channels.is_empty() {
+        wind_only_21(inst, &l, &sc, &x, &mut cb);
+    } else {
+        channels_21(inst, &l, &sc, &x, &mut cb);
+    }
+    let mut q = vec![0.0; l.n];
+    q[l.last] = match inst.objective {
+        Objective::Gamma => 1.0,
+        _ => -1.0,
+    };
+    (cb, q, l)
+}
+
+/// (21) of the wind-only problem, each as `-(Q + beta^2 / (beta tau_2 - eps) s b b^T) - eps I >= 0` (see
+/// `psi`), where `s = 1` for gamma (b at the design wind) and `s = t = (f / f_ref)^2` for the capacity (b
+/// at `f_ref`), `tau_2` fixed at [`tau_2_max`].
+fn wind_only_21(inst: &Instance, l: &Layout, sc: &Scaled, x: &AffineMatrix, cb: &mut ConicBuilder) {
+    let eps = inst.margin;
+    let tau_2 = tau_2_max(inst);
+    let bb = wind_outer(sc);
     let wind_term = |beta: f64| {
         let c = beta * beta / (beta * tau_2 - eps);
         match inst.objective {
             Objective::Gamma => AffineMatrix::constant(&(&bb * c)),
-            Objective::WindCapacity => AffineMatrix::variable_times(l.last, &(&bb * c)),
+            _ => AffineMatrix::variable_times(l.last, &(&bb * c)),
         }
     };
     let psis: Vec<Vec<AffineMatrix>> = (0..R)
-        .map(|i| (0..R).map(|j| psi(&l, &sc, inst.tau_1, &x, i, j)).collect())
+        .map(|i| (0..R).map(|j| psi(l, sc, inst.tau_1, x, i, j)).collect())
         .collect();
     let k = 2.0 / (R as f64 - 1.0);
     let (w_ii, w_ij) = (wind_term(1.0), wind_term(k + 2.0));
@@ -290,12 +378,82 @@ fn build(inst: &Instance) -> (ConicBuilder, Vec<f64>, Layout) {
             }
         }
     }
-    let mut q = vec![0.0; l.n];
-    match inst.objective {
-        Objective::Gamma => q[l.last] = 1.0,
-        Objective::WindCapacity => q[l.last] = -1.0,
+}
+
+/// (19) and (21) with curve channels: the box S-procedure, one multiplier `tau_2,k` per column (wind
+/// first), the w rows eliminated by their Schur complement through `z_k >= s_k^2 / (tau_2,k - eps)`
+/// (a 2 x 2 LMI, i.e. a rotated second-order cone), `s_k` the column's scale (1, or the capacity
+/// variable), and (21) imposed at every vertex of the speed triangle (docs/theorem1.md, "Channels"):
+///
+/// `Q + eps I + sum_k bc_k bc_k^T / (beta tau_2,k - eps) <= 0` (exact Schur complement, `bc_k` the
+/// combined column) follows from `Q + eps I + sum_k (z_k / beta) bc^_k bc^_k^T <= 0`, as
+/// `beta tau - eps >= beta (tau - eps)` for `beta >= 1`; the verification checks the full LMIs.
+fn channels_21(inst: &Instance, l: &Layout, sc: &Scaled, x: &AffineMatrix, cb: &mut ConicBuilder) {
+    let eps = inst.margin;
+    let n_cols = inst.n_columns();
+    let cap = capacity_column(inst);
+    let mut decay = Affine {
+        constant: inst.tau_1 - eps,
+        terms: Vec::new(),
+    };
+    for k in 0..n_cols {
+        cb.nonneg(Affine {
+            constant: -eps,
+            terms: vec![(l.tau(k), 1.0)],
+        });
+        decay.terms.push((l.tau(k), -inst.rho));
+        let s_k = if cap == Some(k) {
+            scalar(l.last)
+        } else {
+            cst(1.0)
+        };
+        let tau_k = scalar(l.tau(k)).add(&cst(-eps));
+        cb.psd(AffineMatrix::blocks(&[
+            vec![scalar(l.z(k)), s_k.clone()],
+            vec![s_k, tau_k],
+        ]));
     }
-    (cb, q, l)
+    // (19): tau_1 - rho sum_k tau_2,k >= eps
+    cb.nonneg(decay);
+    let di = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+        6,
+        inst.d.iter().map(|x| 1.0 / x),
+    ));
+    let cols: Vec<Vec<Vec<DMatrix<f64>>>> = (0..n_cols)
+        .map(|k| {
+            (0..inst.n_triangle())
+                .map(|t| (0..R).map(|i| &di * col(&inst.column(k, t, i))).collect())
+                .collect()
+        })
+        .collect();
+    let outer = |b: &DMatrix<f64>| {
+        let mut v = DMatrix::zeros(8, 1);
+        v.view_mut((0, 0), (6, 1)).copy_from(b);
+        &v * v.transpose()
+    };
+    let psis: Vec<Vec<AffineMatrix>> = (0..R)
+        .map(|i| (0..R).map(|j| psi(l, sc, inst.tau_1, x, i, j)).collect())
+        .collect();
+    let kk = 2.0 / (R as f64 - 1.0);
+    for t in 0..inst.n_triangle() {
+        #[allow(clippy::needless_range_loop)] // Psi_ii, Psi_ij and Psi_ji: both indices are needed
+        for i in 0..R {
+            let mut m = psis[i][i].clone();
+            for (k, ck) in cols.iter().enumerate() {
+                m = m.add(&AffineMatrix::variable_times(l.z(k), &outer(&ck[t][i])));
+            }
+            cb.psd(m.scale(-1.0).add_identity(-eps));
+            for j in (0..R).filter(|&j| j != i) {
+                let beta = kk + 2.0;
+                let mut m = psis[i][i].scale(kk).add(&psis[i][j]).add(&psis[j][i]);
+                for (k, ck) in cols.iter().enumerate() {
+                    let bc = &ck[t][i] * (kk + 1.0) + &ck[t][j];
+                    m = m.add(&AffineMatrix::variable_times(l.z(k), &(outer(&bc) / beta)));
+                }
+                cb.psd(m.scale(-1.0).add_identity(-eps));
+            }
+        }
+    }
 }
 
 /// Result of solving one instance.
@@ -305,16 +463,21 @@ pub struct Solved {
     pub solution: ConicSolution,
     /// Present when Clarabel reports `Solved` or `AlmostSolved`.
     pub certificate: Option<Certificate>,
-    /// For [`Objective::WindCapacity`] with a certificate: the largest admissible wind bound `f*`, N (the
-    /// certificate then holds for `wind_n = f*`).
-    pub wind_capacity_n: Option<f64>,
+    /// For a capacity objective with a certificate: the largest admissible bound of its column (`f*` in
+    /// N for the wind); the certificate then holds with the column at that bound.
+    pub capacity: Option<f64>,
     /// Seconds spent building the conic data.
     pub setup_seconds: f64,
 }
 
 /// Solve `inst` with Clarabel and map the solution back to original coordinates.
 pub fn solve(inst: &Instance) -> Result<Solved, ControlError> {
-    if tau_2_max(inst) <= inst.margin {
+    let infeasible = if inst.channels.is_empty() {
+        tau_2_max(inst) <= inst.margin
+    } else {
+        inst.tau_1 <= inst.margin * (1.0 + inst.rho * inst.n_columns() as f64)
+    };
+    if infeasible {
         // tau_2 >= eps and (19) tau_1 - rho tau_2 >= eps exclude each other: infeasible without a solve.
         return Ok(Solved {
             solution: ConicSolution {
@@ -325,7 +488,7 @@ pub fn solve(inst: &Instance) -> Result<Solved, ControlError> {
                 solve_seconds: 0.0,
             },
             certificate: None,
-            wind_capacity_n: None,
+            capacity: None,
             setup_seconds: 0.0,
         });
     }
@@ -334,16 +497,24 @@ pub fn solve(inst: &Instance) -> Result<Solved, ControlError> {
     let setup_seconds = t0.elapsed().as_secs_f64();
     let solution = cb.minimise(&q, default_settings())?;
     let certificate = solution.solved().then(|| unscale(inst, &l, &solution.x));
-    let wind_capacity_n = match (inst.objective, &certificate) {
-        (Objective::WindCapacity, Some(_)) => {
+    let capacity = match (capacity_column(inst), &certificate) {
+        (Some(0), Some(_)) if inst.channels.is_empty() => {
             Some(inst.wind_n * solution.x[l.last].max(0.0).sqrt())
+        }
+        (Some(k), Some(_)) => {
+            let reference = if k == 0 {
+                inst.wind_n
+            } else {
+                inst.channels[k - 1].bound
+            };
+            Some(reference * solution.x[l.last].max(0.0))
         }
         _ => None,
     };
     Ok(Solved {
         solution,
         certificate,
-        wind_capacity_n,
+        capacity,
         setup_seconds,
     })
 }
@@ -367,7 +538,12 @@ fn unscale(inst: &Instance, l: &Layout, x: &[f64]) -> Certificate {
         x31: std::array::from_fn(|j| rowv(l.x31(j))),
         x32: [0.0; R],
         x33: std::array::from_fn(|j| x[l.x33(j)]),
-        tau_2: tau_2_max(inst),
+        tau_2: if inst.channels.is_empty() {
+            tau_2_max(inst)
+        } else {
+            x[l.tau(0)]
+        },
+        tau_2_channels: (1..l.n_multipliers()).map(|k| x[l.tau(k)]).collect(),
         gamma: (inst.objective == Objective::Gamma).then(|| x[l.last]),
     }
 }
@@ -392,7 +568,22 @@ pub fn gains(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::synthesis::Bounds;
     use crate::verify::psi_numeric;
+
+    /// The default problem on straight roads only: the wind-only (reduced) path.
+    fn wind_only() -> crate::Problem {
+        let mut p = crate::Problem::default();
+        p.design.lateral_accel_max_mps2 = 0.0;
+        p
+    }
+
+    fn wind(f: f64) -> Bounds {
+        Bounds {
+            wind_n: f,
+            ..Default::default()
+        }
+    }
 
     /// `diag(D^-1, I) m diag(D^-1, I)`: a 10 x 10 LMI of (21) in scaled coordinates.
     fn scaled(m: &DMatrix<f64>, d: &[f64; 6]) -> DMatrix<f64> {
@@ -411,9 +602,8 @@ mod tests {
     /// the w row is `[B^_w^T, 0, 0, 0, 0, -tau_2]`.
     #[test]
     fn reduced_psi_is_the_full_psi_without_its_z_and_w_rows() {
-        let inst =
-            crate::synthesis::instance(&crate::Problem::default(), 0.5, 150.0, Objective::Gamma);
-        let (l, sc) = (Layout::new(), Scaled::new(&inst));
+        let inst = crate::synthesis::instance(&wind_only(), 0.5, &wind(150.0), Objective::Gamma);
+        let (l, sc) = (Layout::new(0), Scaled::new(&inst));
         let vals: Vec<f64> = (0..l.n)
             .map(|k| ((k * 37 + 11) % 101) as f64 / 50.0 - 1.0)
             .collect();
@@ -422,7 +612,7 @@ mod tests {
         let keep = [0, 1, 2, 3, 4, 5, 7, 8];
         for (i, j) in [(0, 0), (2, 5), (7, 1), (4, 4)] {
             let q = psi(&l, &sc, inst.tau_1, &xm, i, j).eval(&vals);
-            let full = scaled(&psi_numeric(&inst, &cert, i, j), &inst.d);
+            let full = scaled(&psi_numeric(&inst, &cert, i, j, 0), &inst.d);
             let tol = 1e-12 * full.abs().max();
             for (a, &ra) in keep.iter().enumerate() {
                 for (b, &rb) in keep.iter().enumerate() {
@@ -456,9 +646,8 @@ mod tests {
     /// the same.
     #[test]
     fn w_row_elimination_keeps_the_margin() {
-        let inst =
-            crate::synthesis::instance(&crate::Problem::default(), 0.5, 150.0, Objective::Gamma);
-        let (l, sc) = (Layout::new(), Scaled::new(&inst));
+        let inst = crate::synthesis::instance(&wind_only(), 0.5, &wind(150.0), Objective::Gamma);
+        let (l, sc) = (Layout::new(0), Scaled::new(&inst));
         let vals: Vec<f64> = (0..l.n)
             .map(|k| ((k * 53 + 7) % 89) as f64 / 44.0 - 1.0)
             .collect();

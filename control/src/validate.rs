@@ -104,6 +104,14 @@ pub fn validate(p: &Problem) -> Result<(), ControlError> {
         positive("design.wind_bound_n", w)?;
     }
     positive("design.disturbance_level", s.disturbance_level)?;
+    non_negative("design.lateral_accel_max_mps2", s.lateral_accel_max_mps2)?;
+    if let Some(j) = s.lateral_jerk_bound_mps3 {
+        positive("design.lateral_jerk_bound_mps3", j)?;
+    }
+    non_negative(
+        "design.longitudinal_accel_max_mps2",
+        s.longitudinal_accel_max_mps2,
+    )?;
     let c = &s.constraints;
     positive("design.constraints.y_front_m", c.y_front_m)?;
     positive("design.constraints.yaw_rate_rad_s", c.yaw_rate_rad_s)?;
@@ -159,6 +167,24 @@ pub fn validate(p: &Problem) -> Result<(), ControlError> {
             "design.weighting",
             format!(
                 "mu(theta_d) spans [{lo:.4}, {hi:.4}], outside the premise range [mu_lo, mu_hi]"
+            ),
+        ));
+    }
+    // The feedforward budget must leave the feedback a positive share of u_max (17).
+    let budget = crate::cornering::feedforward_budget(
+        &p.vehicle,
+        &p.driver,
+        s.speed_min_mps,
+        s.speed_max_mps,
+        s.lateral_accel_max_mps2,
+    );
+    if budget >= s.mu_hi * s.u_max_nm {
+        return Err(ControlError::invalid(
+            "design.lateral_accel_max_mps2",
+            format!(
+                "needs a feedforward budget of {budget:.3} N m, which leaves no feedback within \
+                 mu_hi u_max = {:.3} N m",
+                s.mu_hi * s.u_max_nm
             ),
         ));
     }

@@ -29,14 +29,18 @@ pub struct Verification {
     pub input_bound_17: f64,
     /// `min_k lambda_min` of (18).
     pub polyhedron_18: f64,
-    /// `tau_1 - rho tau_2` (19).
+    /// `tau_1 - rho sum_k tau_2,k` (19).
     pub decay_19: f64,
     /// `lambda_min` of (20).
     pub output_20: f64,
-    /// `min -lambda_max` over the 64 LMIs of (21).
+    /// `min -lambda_max` over the 64 LMIs of (21) (times the vertices of the speed triangle).
     pub psi_21: f64,
     /// `max_k h_k^T X h_k` (must be <= 1: `E(P)` inside (16)).
     pub max_h_x_h: f64,
+    /// `max_i |K_i X - V_i| / max_i |V_i|`: the gains given against (22), `K_i = V_i X^-1` recomputed by
+    /// an LU factorisation of `X` (not the Cholesky of the synthesis); must be <= 1e-6.
+    #[serde(default)]
+    pub gain_consistency_22: f64,
     /// Largest real part of the eigenvalues of `A_v + B_u K` over the grid (must be < 0).
     pub closed_loop_max_real_eigenvalue: f64,
     /// Points of the frozen-loop grid.
@@ -81,20 +85,31 @@ fn sym2(a: &DMatrix<f64>, b: &DMatrix<f64>, c: f64) -> DMatrix<f64> {
     m
 }
 
-/// `Psi_ij` of (21) in original coordinates, 10 x 10.
-pub fn psi_numeric(inst: &Instance, cert: &Certificate, i: usize, j: usize) -> DMatrix<f64> {
+/// `Psi_ij` of (21) in original coordinates at vertex `t` of the speed triangle, `(9 + n_w) x (9 + n_w)`
+/// with `n_w` = [`Instance::n_columns`] (10 x 10 without curve channels): the w block holds one column
+/// per channel and `-diag(tau_2,k) / 2` in `M_ij` (the box S-procedure).
+pub fn psi_numeric(
+    inst: &Instance,
+    cert: &Certificate,
+    i: usize,
+    j: usize,
+    t: usize,
+) -> DMatrix<f64> {
     let x = dm(&cert.x);
     let a = dm(&inst.vertices.a[i]);
     let b = dm(&inst.vertices.b_u[i]);
-    let bw = dm(&(inst.b_w * inst.wind_n));
     let c = dm(&inst.c);
-    let mut m = DMatrix::zeros(10, 10);
+    let n_w = inst.n_columns();
+    let mut m = DMatrix::zeros(9 + n_w, 9 + n_w);
     let m11 = &a * &x + &b * dm(&cert.x31[j]) + &x * (inst.tau_1 / 2.0);
     m.view_mut((0, 0), (6, 6)).copy_from(&m11);
     m.view_mut((0, 6), (6, 1)).copy_from(&(&b * cert.x32[j]));
     m.view_mut((0, 7), (6, 1)).copy_from(&(&b * cert.x33[j]));
     m.view_mut((0, 8), (6, 1)).copy_from(&(&b * -cert.s[j]));
-    m.view_mut((0, 9), (6, 1)).copy_from(&bw);
+    for k in 0..n_w {
+        m.view_mut((0, 9 + k), (6, 1))
+            .copy_from(&dm(&inst.column(k, t, i)));
+    }
     m.view_mut((6, 0), (1, 6))
         .copy_from(&(&c * &x - dm(&cert.x21[j])));
     m[(6, 6)] = -cert.x22[j];
@@ -106,7 +121,31 @@ pub fn psi_numeric(inst: &Instance, cert: &Certificate, i: usize, j: usize) -> D
     m.view_mut((8, 0), (1, 6)).copy_from(&dm(&cert.w[i]));
     m[(8, 8)] = -cert.s[j];
     m[(9, 9)] = -cert.tau_2 / 2.0;
+    for (k, tau) in cert.tau_2_channels.iter().enumerate() {
+        m[(10 + k, 10 + k)] = -tau / 2.0;
+    }
     &m + m.transpose()
+}
+
+/// Relative tolerance of the (22) check.
+pub const GAIN_TOLERANCE: f64 = 1e-6;
+
+/// `max_i |K_i - V_i X^-1| / max_i |V_i X^-1|` with `V_i X^-1` solved from `X^T K^T = V^T` by LU.
+fn gain_consistency(x: &Matrix6<f64>, v: &[RowVector6<f64>; R], k: &[RowVector6<f64>; R]) -> f64 {
+    let lu = x.transpose().lu();
+    let (mut err, mut size) = (0.0_f64, 0.0_f64);
+    for (vi, ki_given) in v.iter().zip(k) {
+        let Some(ki) = lu.solve(&vi.transpose()) else {
+            return f64::INFINITY;
+        };
+        err = err.max((ki - ki_given.transpose()).abs().max());
+        size = size.max(ki.abs().max());
+    }
+    if size > 0.0 {
+        err / size
+    } else {
+        err
+    }
 }
 
 /// `K(v_x, mu) = sum eta_i K_i`.
@@ -151,6 +190,20 @@ pub fn verify(
     if cert.tau_2 < half {
         fail.push(format!("tau_2 = {:.3e} not positive", cert.tau_2));
     }
+    if cert.tau_2_channels.len() != inst.channels.len() {
+        fail.push(format!(
+            "{} channel multipliers for {} channels",
+            cert.tau_2_channels.len(),
+            inst.channels.len()
+        ));
+    }
+    if let Some(&t) = cert
+        .tau_2_channels
+        .iter()
+        .find(|&&t| t.is_nan() || t < half)
+    {
+        fail.push(format!("tau_2,k = {t:.3e} not positive"));
+    }
 
     v.input_bound_17 = (0..R)
         .map(|i| {
@@ -182,7 +235,7 @@ pub fn verify(
     }
 
     // (19) belongs to the capacity problem too (docs/theorem1.md, "Wind capacity"); (20) only to gamma.
-    v.decay_19 = inst.tau_1 - inst.rho * cert.tau_2;
+    v.decay_19 = inst.tau_1 - inst.rho * (cert.tau_2 + cert.tau_2_channels.iter().sum::<f64>());
     if v.decay_19 < half {
         fail.push(format!("(19): tau_1 - rho tau_2 = {:.3e}", v.decay_19));
     }
@@ -196,24 +249,37 @@ pub fn verify(
     }
 
     let kk = 2.0 / (R as f64 - 1.0);
-    let psis: Vec<Vec<DMatrix<f64>>> = (0..R)
-        .map(|i| {
-            (0..R)
-                .map(|j| blockdiag_scale(&psi_numeric(inst, cert, i, j), d))
-                .collect()
-        })
-        .collect();
     v.psi_21 = f64::INFINITY;
-    #[allow(clippy::needless_range_loop)] // Psi_ii, Psi_ij and Psi_ji: both indices are needed
-    for i in 0..R {
-        v.psi_21 = v.psi_21.min(lambda_min(&(-&psis[i][i])));
-        for j in (0..R).filter(|&j| j != i) {
-            let m = &psis[i][i] * kk + &psis[i][j] + &psis[j][i];
-            v.psi_21 = v.psi_21.min(lambda_min(&(-m)));
+    if cert.tau_2_channels.len() == inst.channels.len() {
+        for t in 0..inst.n_triangle() {
+            let psis: Vec<Vec<DMatrix<f64>>> = (0..R)
+                .map(|i| {
+                    (0..R)
+                        .map(|j| blockdiag_scale(&psi_numeric(inst, cert, i, j, t), d))
+                        .collect()
+                })
+                .collect();
+            #[allow(clippy::needless_range_loop)]
+            // Psi_ii, Psi_ij and Psi_ji: both indices are needed
+            for i in 0..R {
+                v.psi_21 = v.psi_21.min(lambda_min(&(-&psis[i][i])));
+                for j in (0..R).filter(|&j| j != i) {
+                    let m = &psis[i][i] * kk + &psis[i][j] + &psis[j][i];
+                    v.psi_21 = v.psi_21.min(lambda_min(&(-m)));
+                }
+            }
         }
     }
     if v.psi_21 < half {
         fail.push(format!("(21): -lambda_max {:.3e}", v.psi_21));
+    }
+
+    v.gain_consistency_22 = gain_consistency(&cert.x, &cert.v, k);
+    if v.gain_consistency_22.is_nan() || v.gain_consistency_22 > GAIN_TOLERANCE {
+        fail.push(format!(
+            "(22): K_i = V_i X^-1 off by {:.3e} (relative)",
+            v.gain_consistency_22
+        ));
     }
 
     let pr = inst.vertices.premises;
@@ -243,4 +309,72 @@ pub fn verify(
     v.passed = fail.is_empty();
     v.failures = fail;
     v
+}
+
+/// Re-verify a gain set from its own data: the instance rebuilt from its problem at its `tau_1` and
+/// disturbance bounds, its certificate and its gains `K_i` (those the Step law uses) through [`verify`].
+/// What the server runs before it caches a gain set it did not synthesise itself.
+pub fn verify_gain_set(g: &crate::GainSet) -> Result<Verification, crate::ControlError> {
+    use crate::gainset::Matrix;
+    use crate::synthesis::{instance, Bounds};
+    let bad = |what: &str| crate::ControlError::VerificationFailed(format!("gain set: {what}"));
+    let shape = |m: &Matrix, r: usize, c: usize, what: &str| {
+        if m.rows as usize == r && m.cols as usize == c && m.data.len() == r * c {
+            Ok(())
+        } else {
+            Err(bad(&format!(
+                "{what} is {}x{}, not {r}x{c}",
+                m.rows, m.cols
+            )))
+        }
+    };
+    let c = &g.certificate;
+    shape(&c.x, 6, 6, "certificate.x")?;
+    for (m, w) in [
+        (&c.v, "certificate.v"),
+        (&c.w, "certificate.w"),
+        (&c.x21, "certificate.x21"),
+        (&c.x31, "certificate.x31"),
+        (&g.gains, "gains"),
+    ] {
+        shape(m, R, 6, w)?;
+    }
+    for (v, w) in [
+        (&c.s, "certificate.s"),
+        (&c.x22, "certificate.x22"),
+        (&c.x23, "certificate.x23"),
+        (&c.x32, "certificate.x32"),
+        (&c.x33, "certificate.x33"),
+    ] {
+        if v.len() != R {
+            return Err(bad(&format!("{w} has {} entries, not {R}", v.len())));
+        }
+    }
+    let rows = |m: &Matrix| -> [RowVector6<f64>; R] {
+        std::array::from_fn(|i| RowVector6::from_fn(|_, j| m.get(i, j)))
+    };
+    let arr = |v: &[f64]| -> [f64; R] { std::array::from_fn(|i| v[i]) };
+    let cert = Certificate {
+        x: Matrix6::from_fn(|i, j| c.x.get(i, j)),
+        s: arr(&c.s),
+        v: rows(&c.v),
+        w: rows(&c.w),
+        x21: rows(&c.x21),
+        x22: arr(&c.x22),
+        x23: arr(&c.x23),
+        x31: rows(&c.x31),
+        x32: arr(&c.x32),
+        x33: arr(&c.x33),
+        tau_2: c.tau2,
+        tau_2_channels: c.tau2_channels.clone(),
+        gamma: Some(c.gamma),
+    };
+    let inst = instance(&g.problem, g.tau1, &Bounds::of(g), Objective::Gamma);
+    Ok(verify(
+        &inst,
+        &g.problem.vehicle,
+        &g.problem.driver,
+        &cert,
+        &rows(&g.gains),
+    ))
 }

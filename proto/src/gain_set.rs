@@ -91,12 +91,12 @@ same_fields!(PremiseRanges, pb::PremiseRanges {
     copy: speed_min_mps, speed_max_mps, inverse_speed_min, inverse_speed_max, mu_lo, mu_hi;
 });
 same_fields!(TauTrial, pb::TauTrial {
-    copy: tau_1, wind_capacity_n, gamma, verified;
+    copy: tau_1, wind_capacity_n, gamma, verified, jerk_capacity_mps3, speed_change_capacity;
     clone: capacity_status, gamma_status;
 });
 same_fields!(Verification, pb::Verification {
     copy: lmi_margin, x_min_eigenvalue, input_bound_17, polyhedron_18, decay_19, output_20, psi_21,
-        max_h_x_h, closed_loop_max_real_eigenvalue, grid_points, passed;
+        max_h_x_h, closed_loop_max_real_eigenvalue, grid_points, passed, gain_consistency_22;
     clone: failures;
 });
 same_fields!(SolverStats, pb::SolverStats {
@@ -106,7 +106,7 @@ same_fields!(SolverStats, pb::SolverStats {
 });
 same_fields!(CertificateData, pb::CertificateData {
     copy: tau2, gamma;
-    clone: s, x22, x23, x32, x33;
+    clone: s, x22, x23, x32, x33, tau2_channels;
     message: x, v, w, x21, x31;
 });
 
@@ -153,6 +153,14 @@ impl From<&GainSet> for pb::GainSet {
             wind_bound_n: g.wind_bound_n,
             wind_bound_source: g.wind_bound_source.clone(),
             wind_capacity_n: g.wind_capacity_n,
+            lateral_accel_max_mps2: g.lateral_accel_max_mps2,
+            feedforward_budget_nm: g.feedforward_budget_nm,
+            feedback_input_budget_nm: g.feedback_input_budget_nm,
+            lateral_jerk_bound_mps3: g.lateral_jerk_bound_mps3,
+            lateral_jerk_bound_source: g.lateral_jerk_bound_source.clone(),
+            lateral_jerk_capacity_mps3: g.lateral_jerk_capacity_mps3,
+            speed_change_bound: g.speed_change_bound,
+            speed_change_capacity: g.speed_change_capacity,
             verification: Some((&g.verification).into()),
             solver: Some((&g.solver).into()),
             certificate: Some((&g.certificate).into()),
@@ -189,6 +197,14 @@ impl TryFrom<&pb::GainSet> for GainSet {
             wind_bound_n: g.wind_bound_n,
             wind_bound_source: g.wind_bound_source.clone(),
             wind_capacity_n: g.wind_capacity_n,
+            lateral_accel_max_mps2: g.lateral_accel_max_mps2,
+            feedforward_budget_nm: g.feedforward_budget_nm,
+            feedback_input_budget_nm: g.feedback_input_budget_nm,
+            lateral_jerk_bound_mps3: g.lateral_jerk_bound_mps3,
+            lateral_jerk_bound_source: g.lateral_jerk_bound_source.clone(),
+            lateral_jerk_capacity_mps3: g.lateral_jerk_capacity_mps3,
+            speed_change_bound: g.speed_change_bound,
+            speed_change_capacity: g.speed_change_capacity,
             verification: or_default(g.verification.as_ref()),
             solver: or_default(g.solver.as_ref()),
             certificate: or_default(g.certificate.as_ref()),
@@ -248,6 +264,7 @@ mod tests {
                 max_h_x_h: 0.5,
                 closed_loop_max_real_eigenvalue: -1.0,
                 grid_points: 3,
+                gain_consistency_22: 1e-9,
                 passed: false,
                 failures: vec!["x".into()],
             },
@@ -266,6 +283,8 @@ mod tests {
                     gamma: 0.1,
                     gamma_status: "Solved".into(),
                     verified: true,
+                    jerk_capacity_mps3: 0.1,
+                    speed_change_capacity: 0.2,
                 }],
             },
             certificate: CertificateData {
@@ -280,8 +299,17 @@ mod tests {
                 x32: vec![1.0; 8],
                 x33: vec![1.0; 8],
                 tau2: 0.4,
+                tau2_channels: vec![0.01, 0.02],
                 gamma: 0.1,
             },
+            lateral_accel_max_mps2: 1.25,
+            feedforward_budget_nm: 9.0,
+            feedback_input_budget_nm: 6.0,
+            lateral_jerk_bound_mps3: 0.05,
+            lateral_jerk_bound_source: "capacity".into(),
+            lateral_jerk_capacity_mps3: 0.1,
+            speed_change_bound: 0.06,
+            speed_change_capacity: 0.2,
         }
     }
 

@@ -123,6 +123,11 @@ impl TryFrom<&pb::DesignSpec> for DesignSpec {
             lmi_margin: v.lmi_margin.unwrap_or(d.lmi_margin),
             state_scaling,
             weighting: or_default(v.weighting.as_ref()),
+            lateral_accel_max_mps2: v.lateral_accel_max_mps2.unwrap_or(d.lateral_accel_max_mps2),
+            lateral_jerk_bound_mps3: v.lateral_jerk_bound_mps3.or(d.lateral_jerk_bound_mps3),
+            longitudinal_accel_max_mps2: v
+                .longitudinal_accel_max_mps2
+                .unwrap_or(d.longitudinal_accel_max_mps2),
         })
     }
 }
@@ -142,6 +147,9 @@ impl From<&DesignSpec> for pb::DesignSpec {
             lmi_margin: Some(s.lmi_margin),
             state_scaling: s.state_scaling.to_vec(),
             weighting: Some((&s.weighting).into()),
+            lateral_accel_max_mps2: Some(s.lateral_accel_max_mps2),
+            lateral_jerk_bound_mps3: s.lateral_jerk_bound_mps3,
+            longitudinal_accel_max_mps2: Some(s.longitudinal_accel_max_mps2),
         }
     }
 }

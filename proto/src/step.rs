@@ -39,7 +39,7 @@ impl pb::StepRequest {
             v_x: Some(input.v_x),
             driver_torque: Some(input.driver_torque),
             driver_state: Some(input.driver_state),
-            curvature: None,
+            curvature: Some(input.curvature),
         }
     }
 
@@ -143,6 +143,9 @@ impl TryFrom<&pb::StepResponse> for LawOutput {
             in_invariant_set: r.in_invariant_set,
             fault: r.law_fault()?,
             ramping: r.ramping,
+            // dsas.v1.StepResponse does not carry the feedforward yet (issue 10 item 7).
+            feedforward: 0.0,
+            beyond_curvature_bound: false,
         })
     }
 }
@@ -164,6 +167,7 @@ mod tests {
             in_invariant_set: true,
             fault,
             ramping: fault.is_some(),
+            ..Default::default()
         }
     }
 
@@ -174,6 +178,7 @@ mod tests {
             v_x: 15.0,
             driver_torque: -0.5,
             driver_state: 0.25,
+            curvature: 0.0,
         };
         let r = pb::StepRequest::from_law_input("ab".into(), 7, 0.007, &input);
         assert_eq!((r.gain_set_id.as_str(), r.seq, r.t), ("ab", 7, 0.007));

@@ -66,9 +66,9 @@ impl ServiceError {
             ServiceError::Control(c) => match c {
                 ControlError::InvalidField { .. } => Code::InvalidArgument,
                 // Deterministic for the design: retrying the same request cannot help.
-                ControlError::Infeasible { .. } | ControlError::VerificationFailed(_) => {
-                    Code::FailedPrecondition
-                }
+                ControlError::Infeasible { .. }
+                | ControlError::InfeasibleCurve { .. }
+                | ControlError::VerificationFailed(_) => Code::FailedPrecondition,
                 ControlError::Solver(_) => Code::Internal,
             },
             ServiceError::Store(s) => match s.as_ref() {
@@ -111,7 +111,20 @@ impl From<ServiceError> for Status {
                 md.insert("dsas-max-wind-bound-n", v);
             }
         }
+        if let ServiceError::Control(ControlError::InfeasibleCurve {
+            bound, capacity, ..
+        }) = &e
+        {
+            let md = status.metadata_mut();
+            if let Ok(v) = format!("{bound}").parse() {
+                md.insert("dsas-bound", v);
+            }
+            if let Ok(v) = format!("{capacity}").parse() {
+                md.insert("dsas-capacity", v);
+            }
+        }
         if let ServiceError::Control(ControlError::InvalidField { field, .. })
+        | ServiceError::Control(ControlError::InfeasibleCurve { field, .. })
         | ServiceError::BadRequest { field, .. } = &e
         {
             if let Ok(v) = field.parse() {
