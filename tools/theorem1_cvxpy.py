@@ -6,9 +6,16 @@ Every matrix is built here from the physical parameters (paper (2)-(3), correcte
 implementation in control/ to about 1e-4 relative.
 
 Subcommands (each prints one JSON object on stdout):
-  gamma    --problem F --tau1 T --wind N [--gains]
-  capacity --problem F --tau1 T
+  gamma    --problem F --tau1 T --wind N [--jerk J] [--speed-change S] [--gains]
+  capacity --problem F --tau1 T [--jerk J] [--speed-change S] [--column wind|jerk|speed-change --wind N]
   synth    --problem F
+
+Curves (docs/theorem1.md, "Curves"): with design.lateralAccelMaxMps2 > 0 the input bound of (17) is the
+feedback's budget, the rows of (24) are shrunk by the cornering equilibrium's share, and the lateral-jerk
+(--jerk, m/s^3) and speed-change (--speed-change, m^2/s^4) channels enter (21) beside the wind, with one
+S-procedure multiplier each, at the three vertices of the speed triangle. Everything curve-related is
+computed here from the equilibrium solved numerically (numpy) on a speed grid and least-squares fits,
+not from the closed forms of control/src/cornering.rs.
 
 The problem file uses the camelCase keys of control/src/params.rs (`Problem { vehicle, driver, design }`);
 missing keys take the params.rs defaults; a gain-set object with a `problem` key is accepted too.
@@ -81,6 +88,9 @@ DEFAULTS = {
         "lmi_margin": 1e-6,
         "state_scaling": [0.5, 0.51, 0.087, 1.75, 0.02, 0.1047],
         "weighting": {"omega_1": 0.38, "omega_2": -2.0, "omega_3": 0.5, "mu_min": 0.25},
+        "lateral_accel_max_mps2": 0.0,
+        "lateral_jerk_bound_mps3": None,
+        "longitudinal_accel_max_mps2": 0.05,
     },
 }
 
@@ -198,6 +208,62 @@ class Model:
             self.A.append(self.Av_split(vs[a], ivs[b]))
             self.B.append(mus[cc] * self.rho_s * e6)
             self.vertex.append({"vx": vs[a], "invVx": ivs[b], "mu": mus[cc]})
+        self.a_max = de["lateral_accel_max_mps2"]
+        self.vdot_max = de["longitudinal_accel_max_mps2"]
+        self.curves = self.a_max > 0
+        self.u_fb = self.u_max
+        self.shares = [0.0] * len(self.h)
+        if self.curves:
+            self._curves()
+
+    def equilibrium(self, vx: float) -> tuple[np.ndarray, float]:
+        """x_ss and T_ff per unit curvature at `vx`: [A_v, B; e_4^T, 0] [x; T] = [-E(v); 0] solved by numpy,
+        with E(v) = -v (e_3 + l_s e_4) (mean lane curvature over the look-ahead window, (1c))."""
+        Mx = np.zeros((NX + 1, NX + 1))
+        Mx[:NX, :NX] = self.Av(vx)
+        Mx[:NX, NX] = self.rho_s * self.e6[:, 0]
+        Mx[NX, 3] = 1.0
+        E = np.zeros(NX)
+        E[2], E[3] = -vx, -vx * self.ls
+        sol = np.linalg.solve(Mx, np.concatenate([-E, [0.0]]))
+        return sol[:NX], float(sol[NX])
+
+    def _curves(self):
+        vs = np.linspace(self.vmin, self.vmax, 2001)
+        eq = [self.equilibrium(v) for v in vs]
+        # Feedforward budget over |kappa| <= a_max / v^2, and the feedback's share of u_max in (17).
+        self.ff_budget = self.a_max * max(abs(t) / v**2 for v, (_, t) in zip(vs, eq))
+        self.u_fb = self.u_max - self.ff_budget / self.mu_hi
+        # Equilibrium per lateral acceleration, h(v) = x_ss / a_y, and each row's share of (24).
+        hv = np.array([x / v**2 for v, (x, _) in zip(vs, eq)])
+        self.shares = [self.a_max * float(np.max(np.abs(hv @ hk[:, 0]))) for hk in self.h]
+        self.h = [hk / (1.0 - c) for hk, c in zip(self.h, self.shares)]
+        # Least-squares fit h(v) = h0 + v h1 + h2 / v + h3 / v^2 (exact in theory: the residual is printed).
+        Phi = np.stack([np.ones_like(vs), vs, 1 / vs, 1 / vs**2], axis=1)
+        coef, *_ = np.linalg.lstsq(Phi, hv, rcond=None)
+        self.fit_residual = float(np.max(np.abs(Phi @ coef - hv)))
+        h0, h1, h2, h3 = coef
+        G = np.zeros(NX)
+        G[2] = self.ls / 2.0  # curvature-rate input of (1c)
+        z = np.zeros(NX)
+        # Bases over [1, v, 1/v, 1/v^2, 1/v^3]: jerk G/v^2 - h(v), speed change -(2G/v^3 + h'(v)).
+        self.jerk_basis = [-h0, -h1, -h2, G - h3, z]
+        self.speed_basis = [-h1, z, z, h2, 2 * h3 - 2 * G]
+        # The triangle around (1/v^2, 1/v^3): the two ends and the intersection of the end tangents.
+        s1, s2 = 1 / self.vmax, 1 / self.vmin
+        ends = [(s1**2, s1**3), (s2**2, s2**3)]
+        A = np.array([[1.5 * s1, -1.0], [1.5 * s2, -1.0]])
+        rhs = np.array([1.5 * s1 * s1**2 - s1**3, 1.5 * s2 * s2**2 - s2**3])
+        p, q = np.linalg.solve(A, rhs)
+        self.triangle = ends + [(float(p), float(q))]
+
+    def channel_dirs(self, basis) -> list:
+        """dirs[t][i]: the basis at rule i's (v, 1/v) and triangle vertex t's (1/v^2, 1/v^3)."""
+        out = []
+        for (pt, qt) in self.triangle:
+            out.append([(basis[0] + self.vertex[i]["vx"] * basis[1] + self.vertex[i]["invVx"] * basis[2]
+                         + pt * basis[3] + qt * basis[4]).reshape(NX, 1) for i in range(R_RULES)])
+        return out
 
     def Av_split(self, vx: float, iv: float) -> np.ndarray:
         """A_v with the v_x terms evaluated at `vx` and the 1/v_x terms at `iv` (A_0 + vx A_1 + iv A_2)."""
@@ -266,30 +332,49 @@ def _z(r, c):
     return np.zeros((r, c))
 
 
-def m_block(Ah, Bh, Bwh, Ch, X, V, W, S, X21, X22, X23, X31, X32, X33, t, tau1):
-    """M_ij of docs/theorem1.md (10x10, blocks 6,1,1,1,1); works on cvxpy expressions or numpy arrays."""
+def m_block(Ah, Bh, Bwh, Ch, X, V, W, S, X21, X22, X23, X31, X32, X33, T, tau1):
+    """M_ij of docs/theorem1.md ((9 + n_w) square, blocks 6,1,1,1,n_w): `Bwh` the 6 x n_w disturbance
+    columns, `T` the n_w x n_w diagonal of the multipliers tau_2,k (box S-procedure; n_w = 1: the wind
+    alone, 10 x 10); works on cvxpy expressions or numpy arrays."""
     numeric = isinstance(X, np.ndarray)
     bm = np.block if numeric else cp.bmat
-    tt = np.array([[float(t)]]) if numeric else t
+    nw = T.shape[0]
     return bm(
         [
             [Ah @ X + Bh @ X31 + (tau1 / 2.0) * X, Bh @ X32, Bh @ X33, -(Bh @ S), Bwh],
-            [Ch @ X - X21, -X22, -X23, _z(1, 1), _z(1, 1)],
-            [V - X31, -X32, -X33, _z(1, 1), _z(1, 1)],
-            [W, _z(1, 1), _z(1, 1), -S, _z(1, 1)],
-            [_z(1, NX), _z(1, 1), _z(1, 1), _z(1, 1), -tt / 2.0],
+            [Ch @ X - X21, -X22, -X23, _z(1, 1), _z(1, nw)],
+            [V - X31, -X32, -X33, _z(1, 1), _z(1, nw)],
+            [W, _z(1, 1), _z(1, 1), -S, _z(1, nw)],
+            [_z(nw, NX), _z(nw, 1), _z(nw, 1), _z(nw, 1), -T / 2.0],
         ]
     )
+
+
+def columns(model: "Model", wind: float, jerk: float, speed: float) -> list:
+    """cols[t][i]: the 6 x n_w disturbance columns in original coordinates at triangle vertex t, rule i,
+    scaled by their bounds: the wind first, then the curve channels with a positive bound."""
+    chans = []
+    if model.curves and jerk > 0:
+        chans.append((model.channel_dirs(model.jerk_basis), jerk))
+    if model.curves and speed > 0:
+        chans.append((model.channel_dirs(model.speed_basis), speed))
+    nt = 3 if chans else 1
+    return [[np.hstack([wind * model.Bw] + [d[t][i] * b for d, b in chans]) for i in range(R_RULES)]
+            for t in range(nt)]
 
 
 SOLVER_OPTS: dict = {}  # extra Clarabel settings (--solver-opt); empty = Clarabel's defaults
 
 
-def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> dict:
+def solve(model: Model, tau1: float, mode: str, wind: float | None = None, jerk: float = 0.0,
+          speed: float = 0.0, column: str = "wind") -> dict:
     """mode 'gamma' (wind bound `wind`, minimise gamma) or 'capacity' (the wind bound a variable, maximised).
 
     Capacity (docs/theorem1.md, "Wind capacity"): the largest f for which (17)-(19) and (21) hold, with
-    B~_w = f B_w (R~ = 1) and tau_2 free; f enters linearly, as phi = f / f_ref for conditioning."""
+    B~_w = f B_w (R~ = 1) and tau_2 free; f enters linearly, as phi = f / f_ref for conditioning.
+    The curve channels (bounds `jerk`, `speed`) stay at their bounds; with `column` "jerk" or
+    "speed-change" the capacity of that channel is maximised instead (its bound argument is then the
+    normalisation), the wind at `wind`."""
     t0 = time.perf_counter()
     eps = model.eps
     D = np.diag(model.d)
@@ -297,7 +382,18 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
     phi = cp.Variable((1, 1), name="phi") if mode == "capacity" else None
     Ah = [Di @ A @ D for A in model.A]
     Bh = [Di @ B for B in model.B]
-    Bwh = Di @ (wind * model.Bw) if mode == "gamma" else (Di @ (F_REF_N * model.Bw)) @ phi
+    cap_wind = mode == "capacity" and column == "wind"
+    cols = columns(model, F_REF_N if cap_wind else wind, jerk, speed)
+    nw = cols[0][0].shape[1]
+    kcap = {"wind": 0, "jerk": 1, "speed-change": nw - 1}[column]
+    ref = {"wind": F_REF_N, "jerk": jerk, "speed-change": speed}[column]
+
+    def bw_scaled(t, i):
+        c = Di @ cols[t][i]
+        if mode == "gamma":
+            return c
+        return cp.hstack([c[:, k:k + 1] @ phi if k == kcap else c[:, k:k + 1] for k in range(nw)])
+
     Ch = model.C @ D
     hh = [D @ h for h in model.h]
 
@@ -311,7 +407,8 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
     X33 = [cp.Variable((1, 1), name=f"X33_{j}") for j in range(R_RULES)]
     V = [cp.Variable((1, NX), name=f"V{i}") for i in range(R_RULES)]
     W = [cp.Variable((1, NX), name=f"W{i}") for i in range(R_RULES)]
-    t = cp.Variable((1, 1), name="tau2")
+    t = cp.Variable(nw, name="tau2")
+    T = cp.diag(t)
     gamma = cp.Variable((1, 1), name="gamma") if mode == "gamma" else None
 
     I = np.eye
@@ -319,26 +416,28 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
     cons += [S[j] >= eps for j in range(R_RULES)]
     for i in range(R_RULES):  # (17)
         e = V[i] - W[i]
-        cons.append(cp.bmat([[X, e.T], [e, np.array([[model.u_max**2]])]]) - eps * I(NX + 1) >> 0)
+        cons.append(cp.bmat([[X, e.T], [e, np.array([[model.u_fb**2]])]]) - eps * I(NX + 1) >> 0)
     for hk in hh:  # (18)
         cons.append(cp.bmat([[X, X @ hk], [hk.T @ X, np.ones((1, 1))]]) - eps * I(NX + 1) >> 0)
-    cons.append(tau1 - model.rho * t >= eps)  # (19)
+    cons.append(tau1 - model.rho * cp.sum(t) >= eps)  # (19)
     if mode == "gamma":
         cons.append(gamma >= eps)
         cons.append(cp.bmat([[X, X @ Ch.T], [Ch @ X, gamma]]) - eps * I(NX + 1) >> 0)  # (20)
 
-    psi = {}
-    for i in range(R_RULES):
-        for j in range(R_RULES):
-            Mij = m_block(Ah[i], Bh[i], Bwh, Ch, X, V[i], W[i], S[j], X21[j], X22[j], X23[j],
-                          X31[j], X32[j], X33[j], t, tau1)
-            psi[i, j] = Mij + Mij.T
-    nb = NX + 4
-    for i in range(R_RULES):  # (21)
-        cons.append(-psi[i, i] - eps * I(nb) >> 0)
-        for j in range(R_RULES):
-            if i != j:
-                cons.append(-((2.0 / (R_RULES - 1)) * psi[i, i] + psi[i, j] + psi[j, i]) - eps * I(nb) >> 0)
+    nb = NX + 3 + nw
+    for tv in range(len(cols)):  # (21) at every vertex of the speed triangle
+        psi = {}
+        for i in range(R_RULES):
+            for j in range(R_RULES):
+                Mij = m_block(Ah[i], Bh[i], bw_scaled(tv, i), Ch, X, V[i], W[i], S[j], X21[j], X22[j],
+                              X23[j], X31[j], X32[j], X33[j], T, tau1)
+                psi[i, j] = Mij + Mij.T
+        for i in range(R_RULES):
+            cons.append(-psi[i, i] - eps * I(nb) >> 0)
+            for j in range(R_RULES):
+                if i != j:
+                    cons.append(-((2.0 / (R_RULES - 1)) * psi[i, i] + psi[i, j] + psi[j, i])
+                                - eps * I(nb) >> 0)
 
     obj = cp.Minimize(gamma) if mode == "gamma" else cp.Maximize(phi)
     prob = cp.Problem(obj, cons)
@@ -377,12 +476,12 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
         "X23": [X23[j].value for j in range(R_RULES)],
         "X32": [X32[j].value for j in range(R_RULES)],
         "X33": [X33[j].value for j in range(R_RULES)],
-        "t": float(t.value[0, 0]),
+        "t": [float(x) for x in t.value],
     }
     if mode == "gamma":
         cert["gamma"] = float(gamma.value[0, 0])
     else:
-        cert["f"] = F_REF_N * float(phi.value[0, 0])
+        cert["f"] = ref * float(phi.value[0, 0])
     out["_cert"] = cert
     return out
 
@@ -392,7 +491,8 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None) -> di
 # ---------------------------------------------------------------------------------------------------------
 
 
-def verify(model: Model, tau1: float, mode: str, f: float, cert: dict) -> dict:
+def verify(model: Model, tau1: float, mode: str, f: float, cert: dict, jerk: float = 0.0,
+           speed: float = 0.0) -> dict:
     eps = model.eps
     Di = np.diag(1.0 / model.d)
     X = cert["X"]
@@ -414,13 +514,13 @@ def verify(model: Model, tau1: float, mode: str, f: float, cert: dict) -> dict:
         margins.append((name, float(-np.linalg.eigvalsh(Ls)[-1])))
 
     ge("X", X)
-    margins.append(("tau2", t))
-    margins.append(("(19)", tau1 - model.rho * t))
+    margins.append(("tau2", min(t)))
+    margins.append(("(19)", tau1 - model.rho * sum(t)))
     for j in range(R_RULES):
         margins.append((f"S{j + 1}", float(cert["S"][j][0, 0])))
     for i in range(R_RULES):
         e = cert["V"][i] - cert["W"][i]
-        ge(f"(17) i={i + 1}", np.block([[X, e.T], [e, np.array([[model.u_max**2]])]]))
+        ge(f"(17) i={i + 1}", np.block([[X, e.T], [e, np.array([[model.u_fb**2]])]]))
     for k, hk in enumerate(model.h):
         ge(f"(18) k={k + 1}", np.block([[X, X @ hk], [hk.T @ X, np.ones((1, 1))]]))
     if mode == "gamma":
@@ -428,20 +528,22 @@ def verify(model: Model, tau1: float, mode: str, f: float, cert: dict) -> dict:
         margins.append(("gamma", g))
         ge("(20)", np.block([[X, X @ model.C.T], [model.C @ X, np.array([[g]])]]))
 
-    Bw = f * model.Bw
-    psi = {}
-    for i in range(R_RULES):
-        for j in range(R_RULES):
-            Mij = m_block(model.A[i], model.B[i], Bw, model.C, X, cert["V"][i], cert["W"][i], cert["S"][j],
-                          cert["X21"][j], cert["X22"][j], cert["X23"][j], cert["X31"][j], cert["X32"][j],
-                          cert["X33"][j], float(t), tau1)
-            psi[i, j] = Mij + Mij.T
-    for i in range(R_RULES):
-        le(f"(21) ii i={i + 1}", psi[i, i])
-        for j in range(R_RULES):
-            if i != j:
-                le(f"(21) ij i={i + 1} j={j + 1}",
-                   (2.0 / (R_RULES - 1)) * psi[i, i] + psi[i, j] + psi[j, i])
+    cols = columns(model, f, jerk, speed)
+    T = np.diag(t)
+    for tv in range(len(cols)):
+        psi = {}
+        for i in range(R_RULES):
+            for j in range(R_RULES):
+                Mij = m_block(model.A[i], model.B[i], cols[tv][i], model.C, X, cert["V"][i], cert["W"][i],
+                              cert["S"][j], cert["X21"][j], cert["X22"][j], cert["X23"][j], cert["X31"][j],
+                              cert["X32"][j], cert["X33"][j], T, tau1)
+                psi[i, j] = Mij + Mij.T
+        for i in range(R_RULES):
+            le(f"(21) t={tv} ii i={i + 1}", psi[i, i])
+            for j in range(R_RULES):
+                if i != j:
+                    le(f"(21) t={tv} ij i={i + 1} j={j + 1}",
+                       (2.0 / (R_RULES - 1)) * psi[i, i] + psi[i, j] + psi[j, i])
 
     worst_name, worst = min(margins, key=lambda m: m[1])
     hxh = max(float((hk.T @ X @ hk)[0, 0]) for hk in model.h)
@@ -474,16 +576,26 @@ def verify(model: Model, tau1: float, mode: str, f: float, cert: dict) -> dict:
 # ---------------------------------------------------------------------------------------------------------
 
 
-def run_gamma(model: Model, tau1: float, wind: float, gains: bool = False) -> dict:
-    r = solve(model, tau1, "gamma", wind)
+def curve_info(model: Model) -> dict:
+    if not model.curves:
+        return {}
+    return {"feedforwardBudgetNm": model.ff_budget, "feedbackInputBudgetNm": model.u_fb,
+            "equilibriumShares": model.shares, "equilibriumFitResidual": model.fit_residual}
+
+
+def run_gamma(model: Model, tau1: float, wind: float, gains: bool = False, jerk: float = 0.0,
+              speed: float = 0.0) -> dict:
+    r = solve(model, tau1, "gamma", wind, jerk, speed)
     out = {k: v for k, v in r.items() if not k.startswith("_")}
-    out.update({"gamma": None, "tau2": None, "windBoundN": wind})
+    out.update({"gamma": None, "tau2": None, "windBoundN": wind, "jerkBoundMps3": jerk,
+                "speedChangeBound": speed})
+    out.update(curve_info(model))
     cert = r.get("_cert")
     if cert is not None:
         out["gamma"] = cert["gamma"]
         out["tau2"] = cert["t"]
         t0 = time.perf_counter()
-        v = verify(model, tau1, "gamma", wind, cert)
+        v = verify(model, tau1, "gamma", wind, cert, jerk, speed)
         out["verifySeconds"] = time.perf_counter() - t0
         out["lambdaMaxCXC"] = float((model.C @ cert["X"] @ model.C.T)[0, 0])
         K = v.pop("_K")
@@ -494,23 +606,87 @@ def run_gamma(model: Model, tau1: float, wind: float, gains: bool = False) -> di
     return out
 
 
-def run_capacity(model: Model, tau1: float) -> dict:
-    r = solve(model, tau1, "capacity")
+def run_capacity(model: Model, tau1: float, jerk: float = 0.0, speed: float = 0.0, column: str = "wind",
+                 wind: float = 0.0) -> dict:
+    """The capacity of `column` at `tau1`; for a curve channel its bound argument is the normalisation."""
+    r = solve(model, tau1, "capacity", wind, jerk, speed, column)
     out = {k: v for k, v in r.items() if not k.startswith("_")}
-    out.update({"tau2": None, "windCapacityN": None})
+    out.update({"tau2": None, "windCapacityN": None, "column": column, "capacity": None})
+    out.update(curve_info(model))
     cert = r.get("_cert")
     if cert is not None:
         out["tau2"] = cert["t"]
-        out["windCapacityN"] = cert["f"]
+        out["capacity"] = cert["f"]
+        if column == "wind":
+            out["windCapacityN"] = cert["f"]
+        at = {"wind": (cert["f"], jerk, speed), "jerk": (wind, cert["f"], speed),
+              "speed-change": (wind, jerk, cert["f"])}[column]
         t0 = time.perf_counter()
-        v = verify(model, tau1, "capacity", cert["f"], cert)
+        v = verify(model, tau1, "capacity", at[0], cert, at[1], at[2])
         out["verifySeconds"] = time.perf_counter() - t0
         v.pop("_K")
         out.update(v)
     return out
 
 
+JERK_REF = 0.1  # normalisations of the channel capacities, as control/src/synthesis.rs
+SPEED_REF = 0.1
+
+
+def run_synth_curves(model: Model, p: dict) -> tuple[dict, int]:
+    """The synthesis of docs/theorem1.md, "Bounds": per candidate the capacities of the wind, jerk and
+    speed-change channels (explicit bounds at their values, unset ones at 0), the unset bounds 0.95/n of
+    the capacities at the candidate of the largest product, gamma where the bounds are admissible."""
+    t0 = time.perf_counter()
+    de = p["design"]
+    speed = model.vdot_max * model.a_max
+    explicit = {"wind": de["wind_bound_n"], "jerk": de["lateral_jerk_bound_mps3"], "speed-change": speed}
+    fixed = {k: (v if v is not None else 0.0) for k, v in explicit.items()}
+    cols = ["wind", "jerk"] + (["speed-change"] if speed > 0 else [])
+    unset = [c for c in cols if explicit[c] is None]
+    solved, rows = 0, []
+    for tau1 in [float(x) for x in de["tau_1_candidates"]]:
+        row = {"tau1": tau1}
+        for c in cols:
+            args = dict(fixed)
+            if c == "jerk":
+                args["jerk"] = JERK_REF
+            if c == "speed-change":
+                args["speed-change"] = SPEED_REF
+            r = run_capacity(model, tau1, args["jerk"], args["speed-change"], c, args["wind"])
+            solved += 1
+            row[c] = r["capacity"] if r.get("verified") else 0.0
+        rows.append(row)
+    best = max(rows, key=lambda r: math.prod(r[c] for c in unset)) if unset else rows[0]
+    bounds = dict(fixed)
+    for c in unset:
+        bounds[c] = 0.95 / len(unset) * best[c]
+    out = {"tau1": None, "gamma": None, "windBoundN": bounds["wind"], "jerkBoundMps3": bounds["jerk"],
+           "speedChangeBound": bounds["speed-change"]}
+    for r in rows:
+        ok = all(bounds[c] < r[c] for c in cols if c not in unset) and (
+            not unset or sum(bounds[c] / r[c] if r[c] > 0 else math.inf for c in unset) < 1)
+        if ok:
+            g = run_gamma(model, r["tau1"], bounds["wind"], False, bounds["jerk"], bounds["speed-change"])
+            solved += 1
+            r.update({"gamma": g["gamma"], "verified": g.get("verified", False)})
+    ok = [r for r in rows if r.get("verified")]
+    code = 0
+    if ok:
+        b = min(ok, key=lambda r: r["gamma"])
+        out["tau1"], out["gamma"] = b["tau1"], b["gamma"]
+    else:
+        out["error"] = "no gamma problem gave a verified solution"
+        code = 1
+    out["wallSeconds"] = time.perf_counter() - t0
+    out["problemsSolved"] = solved
+    out["candidates"] = rows
+    return out, code
+
+
 def run_synth(model: Model, p: dict) -> tuple[dict, int]:
+    if model.curves:
+        return run_synth_curves(model, p)
     t0 = time.perf_counter()
     cands = [float(x) for x in p["design"]["tau_1_candidates"]]
     solved = 0
@@ -585,6 +761,13 @@ def main(argv=None) -> int:
     c = sub.add_parser("capacity", help="wind capacity at one tau_1")
     c.add_argument("--problem", required=True)
     c.add_argument("--tau1", type=float, required=True)
+    c.add_argument("--column", choices=["wind", "jerk", "speed-change"], default="wind",
+                   help="whose capacity (a curve channel's bound argument is then its normalisation)")
+    c.add_argument("--wind", type=float, default=0.0, help="wind bound for a channel's capacity, N")
+    for sp in (g, c):
+        sp.add_argument("--jerk", type=float, default=0.0, help="lateral jerk bound, m/s^3 (curves)")
+        sp.add_argument("--speed-change", type=float, default=0.0,
+                        help="speed-change bound |dv_x/dt a_y|, m^2/s^4 (curves)")
     s = sub.add_parser("synth", help="whole tau_1 / wind-bound search")
     s.add_argument("--problem", required=True)
     for sp in (g, c, s):
@@ -600,9 +783,9 @@ def main(argv=None) -> int:
     model = Model(p)
     code = 0
     if a.cmd == "gamma":
-        out = run_gamma(model, a.tau1, a.wind, a.gains)
+        out = run_gamma(model, a.tau1, a.wind, a.gains, a.jerk, a.speed_change)
     elif a.cmd == "capacity":
-        out = run_capacity(model, a.tau1)
+        out = run_capacity(model, a.tau1, a.jerk, a.speed_change, a.column, a.wind)
     else:
         out, code = run_synth(model, p)
     out.update(solver_settings())

@@ -54,38 +54,8 @@ fn default_gain_set() -> &'static GainSet {
 /// The gain set the tests use passes the independent verification of the current `dsas-control`.
 #[test]
 fn the_gain_set_passes_the_independent_verification() {
-    use dsas_control::gainset::Matrix;
-    use dsas_control::theorem1::{Certificate, Objective};
-    use nalgebra::{Matrix6, RowVector6};
     let g = default_gain_set();
-    let rows = |m: &Matrix| -> [RowVector6<f64>; 8] {
-        std::array::from_fn(|i| RowVector6::from_fn(|_, j| m.get(i, j)))
-    };
-    let arr = |v: &[f64]| -> [f64; 8] { std::array::from_fn(|i| v[i]) };
-    let c = &g.certificate;
-    let cert = Certificate {
-        x: Matrix6::from_fn(|i, j| c.x.get(i, j)),
-        s: arr(&c.s),
-        v: rows(&c.v),
-        w: rows(&c.w),
-        x21: rows(&c.x21),
-        x22: arr(&c.x22),
-        x23: arr(&c.x23),
-        x31: rows(&c.x31),
-        x32: arr(&c.x32),
-        x33: arr(&c.x33),
-        tau_2: c.tau2,
-        gamma: Some(c.gamma),
-    };
-    let inst =
-        dsas_control::synthesis::instance(&g.problem, g.tau1, g.wind_bound_n, Objective::Gamma);
-    let v = dsas_control::verify::verify(
-        &inst,
-        &g.problem.vehicle,
-        &g.problem.driver,
-        &cert,
-        &rows(&g.gains),
-    );
+    let v = dsas_control::verify::verify_gain_set(g).expect("a well-formed gain set");
     assert!(v.passed, "{:?}", v.failures);
     assert!((g.output_bound - g.gamma.sqrt()).abs() < 1e-12);
 }
@@ -127,13 +97,14 @@ fn gain_set_id_is_the_gain_store_derivation() {
 
 #[test]
 fn retargeting_the_activity_leaves_theorem_1_unchanged() {
-    use dsas_control::synthesis::instance;
+    use dsas_control::synthesis::{instance, Bounds};
     use dsas_control::theorem1::Objective;
     let g = default_gain_set();
     let p = scenario::scenario_problem(ScenarioKind::LaneChange);
     assert_ne!(p.driver.max_torque_nm, g.problem.driver.max_torque_nm);
-    let a = instance(&g.problem, g.tau1, g.wind_bound_n, Objective::Gamma);
-    let b = instance(&p, g.tau1, g.wind_bound_n, Objective::Gamma);
+    let a = instance(&g.problem, g.tau1, &Bounds::of(g), Objective::Gamma);
+    let b = instance(&p, g.tau1, &Bounds::of(g), Objective::Gamma);
+    assert_eq!(a.channels, b.channels);
     assert_eq!(a.vertices.a, b.vertices.a);
     assert_eq!(a.vertices.b_u, b.vertices.b_u);
     assert_eq!((a.b_w, a.c, &a.h, a.d), (b.b_w, b.c, &b.h, b.d));

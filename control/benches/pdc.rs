@@ -18,6 +18,7 @@ fn bench(c: &mut Criterion) {
         v_x: 15.0,
         driver_torque: 1.2,
         driver_state: 0.8,
+        curvature: 0.0,
     };
     c.bench_function("pdc_law_evaluate", |b| {
         b.iter(|| {

@@ -1,7 +1,7 @@
 //! Time one capacity and one gamma solve (development aid): wall time and this thread's CPU time (from
 //! /proc/thread-self/schedstat, Linux), which is less disturbed by other processes on a shared machine.
 //! `cargo run --release -p dsas-control --example one_solve [tau_1] [wind_n]`
-use dsas_control::synthesis::{instance, wind_capacity};
+use dsas_control::synthesis::{explicit_bounds, instance, wind_capacity, Bounds};
 use dsas_control::theorem1::{solve, Objective};
 
 fn cpu_seconds() -> f64 {
@@ -27,7 +27,11 @@ fn main() {
         cpu_seconds() - c
     );
     let (t, c) = (std::time::Instant::now(), cpu_seconds());
-    let s = solve(&instance(&p, tau, wind, Objective::Gamma)).unwrap();
+    let b = Bounds {
+        wind_n: wind,
+        ..explicit_bounds(&p)
+    };
+    let s = solve(&instance(&p, tau, &b, Objective::Gamma)).unwrap();
     println!(
         "gamma@{wind}N: {:?} {:?} iters={} setup={:.3}s solve={:.2}s wall={:.2}s cpu={:.2}s",
         s.solution.status,

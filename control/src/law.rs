@@ -357,6 +357,14 @@ mod tests {
         }
     }
 
+    const A_MAX: f64 = 1.25;
+
+    fn curve_problem() -> crate::params::Problem {
+        let mut p = crate::params::Problem::default();
+        p.design.lateral_accel_max_mps2 = A_MAX;
+        p
+    }
+
     /// A gain set with arbitrary (not synthesised) gains and `P`: the law's arithmetic does not depend on
     /// where they come from.
     fn test_gain_set(budget: f64) -> GainSet {
@@ -366,8 +374,9 @@ mod tests {
                 [-3.0, -20.0, -60.0, -8.0, -150.0, -2.0][j] * (1.0 + 0.1 * i as f64)
             }),
             lyapunov_p: Matrix::from_fn(6, 6, |i, j| if i == j { 2.0 + i as f64 } else { 0.3 }),
-            lateral_accel_max_mps2: DesignSpec::default().lateral_accel_max_mps2,
+            lateral_accel_max_mps2: A_MAX,
             feedforward_budget_nm: budget,
+            problem: curve_problem(),
             ..Default::default()
         }
     }
@@ -481,7 +490,7 @@ mod tests {
     #[test]
     fn curve_law_holds_the_equilibrium_and_the_torque_bound() {
         use crate::cornering::{equilibrium, feedforward_budget, Feedforward};
-        let p = crate::params::Problem::default();
+        let p = curve_problem();
         let d = &p.design;
         let budget = feedforward_budget(
             &p.vehicle,

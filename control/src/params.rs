@@ -175,7 +175,7 @@ pub struct DesignSpec {
     pub disturbance_level: f64,
     /// Largest lateral acceleration `a_max` of the curves the design covers, m/s^2: the feedforward budget
     /// is sized for `|kappa| <= kappa_max(v_x) = a_max / v_x^2` (docs/theorem1.md, "Curves"). 0: straight
-    /// roads only (the problem of `dsas-theorem1/2`).
+    /// roads only (the problem of `dsas-theorem1/2`), the default for now; 1.25 is the design value.
     pub lateral_accel_max_mps2: f64,
     /// Bound of the lateral jerk `d a_y/dt` (a clothoid entry at constant speed: `v_x^3 dkappa/ds`), m/s^3.
     /// `None`: 47.5 % of its capacity. Ignored when `lateral_accel_max_mps2` is 0.
@@ -205,7 +205,9 @@ impl Default for DesignSpec {
             u_max_nm: 15.0,
             wind_bound_n: None,
             disturbance_level: 1.0,
-            lateral_accel_max_mps2: 1.25,
+            // Opt-in until the simulator sends the road curvature (issue 10 item 8): 1.25 is the design
+            // value of docs/theorem1.md, "Curves".
+            lateral_accel_max_mps2: 0.0,
             lateral_jerk_bound_mps3: None,
             longitudinal_accel_max_mps2: 0.05,
             constraints: StateConstraints::default(),

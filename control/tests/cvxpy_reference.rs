@@ -1,5 +1,6 @@
 //! The Rust synthesis against the independent cvxpy + Clarabel implementation (`tools/theorem1_cvxpy.py`):
-//! the same gamma (relative 1e-4) and the same wind capacity on the default design and two others.
+//! the same gamma (relative 1e-4) and the same wind capacity on the default design, a curve design (the
+//! budget split, the shrunk constraints, the jerk and speed-change channels) and two others.
 //!
 //! Needs the Python environment that `make deps` creates (`.venv` at the workspace root, or `DSAS_PYTHON`).
 
@@ -50,7 +51,22 @@ fn compare(name: &str, problem: Problem) {
     let g = synthesize(&problem).unwrap_or_else(|e| panic!("{name}: {e}"));
     let tau = format!("{}", g.tau1);
     let wind = format!("{}", g.wind_bound_n);
-    let r = reference(&["gamma", "--tau1", &tau, "--wind", &wind], &problem);
+    let jerk = format!("{}", g.lateral_jerk_bound_mps3);
+    let speed = format!("{}", g.speed_change_bound);
+    let r = reference(
+        &[
+            "gamma",
+            "--tau1",
+            &tau,
+            "--wind",
+            &wind,
+            "--jerk",
+            &jerk,
+            "--speed-change",
+            &speed,
+        ],
+        &problem,
+    );
     assert_eq!(
         r["verified"], true,
         "{name}: the reference's own check failed: {r}"
@@ -63,7 +79,21 @@ fn compare(name: &str, problem: Problem) {
     );
     assert!(rel <= 1e-4, "{name}: gamma differs by {rel:.2e}");
 
-    let c = reference(&["capacity", "--tau1", &tau], &problem);
+    // The wind capacity is taken with the explicitly set channels at their bounds, the unset ones at 0.
+    let b = dsas_control::synthesis::explicit_bounds(&problem);
+    let (jerk, speed) = (format!("{}", b.jerk_mps3), format!("{}", b.speed_change));
+    let c = reference(
+        &[
+            "capacity",
+            "--tau1",
+            &tau,
+            "--jerk",
+            &jerk,
+            "--speed-change",
+            &speed,
+        ],
+        &problem,
+    );
     let cap_py = c["windCapacityN"].as_f64().unwrap();
     let cap_rs = g
         .solver
@@ -82,6 +112,15 @@ fn default_design_matches_cvxpy() {
     compare("default", Problem::default());
 }
 
+/// The curve design: the budget split, the shrunk constraints, the jerk and speed-change channels.
+#[test]
+fn curve_design_matches_cvxpy() {
+    let mut p = Problem::default();
+    p.design.lateral_accel_max_mps2 = 1.25;
+    p.design.tau_1_candidates = vec![0.5];
+    compare("curves", p);
+}
+
 #[test]
 fn heavier_vehicle_at_a_set_wind_bound_matches_cvxpy() {
     let mut p = Problem::default();
@@ -89,6 +128,7 @@ fn heavier_vehicle_at_a_set_wind_bound_matches_cvxpy() {
     p.vehicle.yaw_inertia_kg_m2 = 2900.0;
     p.design.tau_1_candidates = vec![0.5];
     p.design.wind_bound_n = Some(150.0);
+    p.design.lateral_accel_max_mps2 = 0.0;
     compare("heavier", p);
 }
 
@@ -99,5 +139,6 @@ fn lighter_vehicle_longer_look_ahead_larger_torque_bound_match_cvxpy() {
     p.vehicle.look_ahead_m = 8.0;
     p.design.u_max_nm = 20.0;
     p.design.tau_1_candidates = vec![0.6];
+    p.design.lateral_accel_max_mps2 = 0.0;
     compare("lighter", p);
 }

@@ -208,6 +208,8 @@ pub fn run(
             v_x,
             driver_torque: t_d,
             driver_state: ds,
+            // The road's curvature is not sent yet (issue 10 item 8).
+            curvature: 0.0,
         };
         let (law, ok) = match controller.step(k, t, &input) {
             Ok(o) => (o, true),
