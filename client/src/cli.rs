@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use dsas_client::remote::RemoteConfig;
 use dsas_client::scenario::{Options, ScenarioKind};
+use dsas_client::sim::{LaneChoice, RoadOptions};
 use dsas_client::ClientError;
 
 #[derive(Parser, Debug)]
@@ -80,6 +81,20 @@ pub(crate) struct ScenarioArgs {
     /// Road file for lane-keeping (.csv with s,x,y,curvature,heading or s,curvature; or .xodr).
     #[arg(long, value_name = "FILE")]
     pub(crate) road: Option<PathBuf>,
+    /// OpenDRIVE roads: the line driven. `right` (default): the centre of the first lane on the right
+    /// whose type is driving; a lane id (-1, -2, 1, ...): the centre of that lane; `reference`: the
+    /// reference line (the plan view, no lanes).
+    #[arg(
+        long,
+        value_name = "LANE",
+        default_value = "right",
+        allow_hyphen_values = true
+    )]
+    pub(crate) lane: LaneChoice,
+    /// OpenDRIVE files with several roads: the id of the one to drive (links and junctions are not
+    /// followed).
+    #[arg(long, value_name = "ID")]
+    pub(crate) road_id: Option<String>,
     /// Integration step, s (default 0.001).
     #[arg(long)]
     pub(crate) dt: Option<f64>,
@@ -118,6 +133,10 @@ impl ScenarioArgs {
         }
         Ok(Options {
             road_file: self.road.clone(),
+            road_options: RoadOptions {
+                lane: self.lane,
+                road_id: self.road_id.clone(),
+            },
             dt_s: self.dt,
             duration_s: self.duration,
             wind_n: self.wind,

@@ -18,7 +18,7 @@ use std::sync::OnceLock;
 use dsas_client::report::Summary;
 use dsas_client::run::run_scenario;
 use dsas_client::scenario::{self, Options, ScenarioKind};
-use dsas_client::sim::{LocalController, Sample};
+use dsas_client::sim::{LaneChoice, LocalController, Road, RoadOptions, Sample};
 use dsas_client::synth;
 use dsas_control::{GainSet, Problem};
 
@@ -233,8 +233,10 @@ fn road(name: &str) -> Option<PathBuf> {
     p.exists().then_some(p)
 }
 
-/// Lane keeping on the esmini road, from the OpenDRIVE file and from its CSV sampling: same geometry, same
-/// outcome, and (24) holds with an ordinary driver at the default 1 m/s^2 speed profile.
+/// Lane keeping on the esmini road, from the OpenDRIVE file's reference line and from its CSV sampling:
+/// same geometry, same outcome, and (24) holds with an ordinary driver at the default 1 m/s^2 speed
+/// profile. The default line of the xodr (the centre of lane -1, 1.535 m right of the reference line)
+/// drives too.
 #[test]
 fn lane_keeping_on_the_esmini_road() {
     let (Some(xodr), Some(csv)) = (road("esmini_curves.xodr"), road("esmini_curves_centre.csv"))
@@ -242,8 +244,12 @@ fn lane_keeping_on_the_esmini_road() {
         eprintln!("skipped: shared road data not found");
         return;
     };
-    let rx = dsas_client::sim::Road::from_file(&xodr).unwrap();
-    let rc = dsas_client::sim::Road::from_file(&csv).unwrap();
+    let reference = RoadOptions {
+        lane: LaneChoice::Reference,
+        road_id: None,
+    };
+    let rx = Road::from_file_with(&xodr, &reference).unwrap();
+    let rc = Road::from_file(&csv).unwrap();
     assert!((rx.length() - rc.length()).abs() < 1.0);
     let (mut h1, mut h2) = (0, 0);
     for k in 0..=1100 {
@@ -252,9 +258,10 @@ fn lane_keeping_on_the_esmini_road() {
         assert!((a.x - b.x).hypot(a.y - b.y) < 0.02, "s = {s}");
     }
     let mut results = Vec::new();
-    for file in [xodr, csv] {
+    for (file, road_options) in [(&xodr, reference), (&csv, RoadOptions::default())] {
         let opts = Options {
-            road_file: Some(file),
+            road_file: Some(file.clone()),
+            road_options,
             ..Default::default()
         };
         let (s, _, _) = run(ScenarioKind::LaneKeeping, &opts);
@@ -263,6 +270,48 @@ fn lane_keeping_on_the_esmini_road() {
         results.push(s.max_abs.y_front);
     }
     assert!((results[0] - results[1]).abs() < 0.05, "{results:?}");
+    let opts = Options {
+        road_file: Some(xodr),
+        ..Default::default()
+    };
+    let (s, _, _) = run(ScenarioKind::LaneKeeping, &opts);
+    assert!(s.road.contains("lane -1"), "{}", s.road);
+    assert!(s.constraints_respected, "{}: {:?}", s.road, s.max_abs);
+    assert_eq!(s.law_fault_steps, 0);
+}
+
+/// The OpenDRIVE test roads (client/tests/roads/, written by tools/make_test_roads.py: every geometry
+/// kind, lanes and a lane offset) load and drive hands off on their default lane: the whole road, no
+/// law fault, every signal finite. How far the car strays on curves is the law's business (the curvature
+/// feedforward), not the loader's: not asserted here.
+#[test]
+fn lane_keeping_drives_the_opendrive_test_roads() {
+    for file in [
+        "circle_r300.xodr",
+        "curve_r100_clothoids.xodr",
+        "param_poly3.xodr",
+        "poly3.xodr",
+        "lanes_offset.xodr",
+    ] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/roads")
+            .join(file);
+        let opts = Options {
+            road_file: Some(path),
+            engagement: Some(0.0),
+            ..Default::default()
+        };
+        let (s, trace, _) = run(ScenarioKind::LaneKeeping, &opts);
+        assert!(s.road.contains("lane -1"), "{}", s.road);
+        assert_eq!(s.law_fault_steps, 0, "{file}");
+        assert!(trace.iter().all(|x| x.y_l.is_finite()), "{file}");
+        let last = trace.last().unwrap();
+        assert!(
+            last.s > s.road_length_m - 40.0,
+            "{file}: stopped at {}",
+            last.s
+        );
+    }
 }
 
 fn dsas() -> std::process::Command {

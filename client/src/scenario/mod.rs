@@ -16,7 +16,7 @@ use crate::sim::driver::HumanDriverParams;
 use crate::sim::engine::DEFAULT_DT_S;
 use crate::sim::speed::{RoadSpeed, SpeedProfile};
 use crate::sim::vehicle::PlantExtras;
-use crate::sim::{DriverKind, Interp, Profile, Road, Segment, SimConfig};
+use crate::sim::{DriverKind, Interp, Profile, Road, RoadOptions, Segment, SimConfig};
 
 /// The scenarios `dsas run` knows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
@@ -72,6 +72,9 @@ fn phase(name: &str, description: &str, t_start: f64, t_end: f64) -> Phase {
 #[derive(Debug, Clone, Default)]
 pub struct Options {
     pub road_file: Option<PathBuf>,
+    /// How to read an OpenDRIVE road file: the driven lane and the road (default: the first driving lane
+    /// on the right of the file's only road).
+    pub road_options: RoadOptions,
     pub dt_s: Option<f64>,
     pub duration_s: Option<f64>,
     /// Wind force of the gust (wind-gust only), N.
@@ -358,7 +361,7 @@ fn lane_keeping(opts: &Options, problem: &Problem) -> Result<Scenario, ClientErr
         .road_file
         .as_ref()
         .ok_or_else(|| ClientError::usage("lane-keeping needs --road FILE (.csv or .xodr)"))?;
-    let road = Road::from_file(path)?;
+    let road = Road::from_file_with(path, &opts.road_options)?;
     let d = &problem.design;
     let v_cap = opts
         .speed_mps
@@ -397,8 +400,8 @@ fn lane_keeping(opts: &Options, problem: &Problem) -> Result<Scenario, ClientErr
         name: "lane-keeping".into(),
         title: format!("Lane keeping on {name}"),
         description: format!(
-            "An ordinary attentive driver (DS = 1) and the controller follow the reference line of \
-             {name} ({:.0} m); speed capped at {v_cap:.0} m/s and by a 2 m/s^2 lateral acceleration, \
+            "An ordinary attentive driver (DS = 1) and the controller follow {name} ({:.0} m); speed \
+             capped at {v_cap:.0} m/s and by a 2 m/s^2 lateral acceleration, \
              never below the gain set's {:.0} m/s.",
             road.length(),
             d.speed_min_mps

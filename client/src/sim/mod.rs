@@ -14,4 +14,4 @@ pub mod vehicle;
 pub use controller::{Controller, LocalController};
 pub use engine::{run, DriverKind, RunStats, Sample, SimConfig};
 pub use profile::{Interp, Profile};
-pub use road::{Road, Segment};
+pub use road::{LaneChoice, Road, RoadOptions, Segment};

@@ -15,7 +15,11 @@ use serde::Serialize;
 use crate::error::ClientError;
 
 mod csv;
+mod cubic;
+mod lanes;
 mod xodr;
+
+pub use lanes::LaneChoice;
 
 /// One piece of a built-in road.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -135,6 +139,17 @@ pub struct Road {
     nodes: Vec<Node>,
 }
 
+/// How to read an OpenDRIVE road: which line to drive and, in a file of several roads, which road.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RoadOptions {
+    /// The line driven: a lane's centre (default: the first driving lane on the right) or the reference
+    /// line.
+    pub lane: LaneChoice,
+    /// The `id` of the `<road>` to drive; needed when the file has several (links and junctions are not
+    /// followed).
+    pub road_id: Option<String>,
+}
+
 /// Default sample spacing of built-in and OpenDRIVE roads, m.
 pub const SAMPLE_SPACING_M: f64 = 0.5;
 
@@ -212,61 +227,25 @@ impl Road {
         segments: &[Segment],
         ds: f64,
     ) -> Result<Self, ClientError> {
-        if segments.is_empty() {
-            return Err(err("a road needs at least one segment"));
-        }
         if let Some(bad) = segments
             .iter()
             .find(|g| g.length().is_nan() || g.length() <= 0.0)
         {
             return Err(err(format!("segment length must be positive: {bad:?}")));
         }
-        if ds.is_nan() || ds <= 0.0 {
-            return Err(err("sample spacing must be positive"));
-        }
-        // Segment boundaries in s.
-        let mut bounds = vec![0.0];
-        for g in segments {
-            bounds.push(bounds.last().unwrap() + g.length());
-        }
-        let total = *bounds.last().unwrap();
-        let kappa = |s: f64| -> f64 {
-            let i = match bounds.iter().rposition(|&b| b <= s) {
-                Some(i) if i < segments.len() => i,
-                Some(_) => segments.len() - 1,
-                None => 0,
-            };
-            segments[i].curvature(s - bounds[i])
-        };
-        // Stations: a uniform grid plus the segment boundaries, so each interval has one smooth curvature.
-        let mut st: Vec<f64> = (0..)
-            .map(|i| i as f64 * ds)
-            .take_while(|&s| s < total - 1e-9)
-            .collect();
-        st.extend_from_slice(&bounds[1..]);
-        st.sort_by(|a, b| a.total_cmp(b));
-        st.dedup_by(|a, b| (*a - *b).abs() < 1e-6 * ds);
-
-        let (mut x, mut y, mut h) = start;
-        let mut xs = vec![x];
-        let mut ys = vec![y];
-        let mut hs = vec![h];
-        let mut ks = vec![kappa(0.0)];
-        for w in st.windows(2) {
-            let (a, b) = (w[0], w[1]);
-            // Curvature is linear on [a, b].
-            let (ka, kb) = (kappa_right(&kappa, a, b), kappa_left(&kappa, a, b));
-            (x, y, h) = advance((x, y, h), ka, kb, b - a);
-            xs.push(x);
-            ys.push(y);
-            hs.push(h);
-            ks.push(kappa(b.min(total - 1e-12)));
-        }
-        Self::from_samples(name, st, xs, ys, hs, ks)
+        let pieces: Vec<Piece> = segments.iter().map(|g| Piece::Seg(*g)).collect();
+        integrate(start, &pieces, ds, &[])?.into_road(name)
     }
 
-    /// Load a road from `.csv` or `.xodr` (by extension).
+    /// Load a road from `.csv` or `.xodr` (by extension), an OpenDRIVE file with the default
+    /// [`RoadOptions`] (the centre of the first driving lane on the right).
     pub fn from_file(path: &Path) -> Result<Self, ClientError> {
+        Self::from_file_with(path, &RoadOptions::default())
+    }
+
+    /// Load a road from `.csv` or `.xodr` (by extension); `opts` says how to read an OpenDRIVE file
+    /// (a CSV is a line already).
+    pub fn from_file_with(path: &Path, opts: &RoadOptions) -> Result<Self, ClientError> {
         let text = std::fs::read_to_string(path).map_err(|e| ClientError::io("read", path, e))?;
         let name = path
             .file_name()
@@ -277,7 +256,7 @@ impl Road {
             .map(|e| e.to_string_lossy().to_ascii_lowercase())
             .unwrap_or_default();
         match ext.as_str() {
-            "xodr" => Self::from_xodr(&name, &text),
+            "xodr" => Self::from_xodr_with(&name, &text, opts),
             "csv" => Self::from_csv(&name, &text),
             _ => Err(err("expected a .csv or .xodr extension")),
         }
@@ -424,6 +403,39 @@ impl Road {
         a.k + u * (b.k - a.k)
     }
 
+    /// Heading at `s` (rad, unwrapped): linear between samples, constant beyond the ends (the road
+    /// continues straight). The same as [`Road::point`]'s.
+    #[inline]
+    pub fn heading(&self, s: f64, hint: &mut usize) -> f64 {
+        let (first, last) = (&self.nodes[0], &self.nodes[self.nodes.len() - 1]);
+        if s < first.s {
+            return first.h;
+        }
+        if s >= last.s {
+            return last.h;
+        }
+        let i = self.index(s, hint);
+        let (a, b) = (&self.nodes[i], &self.nodes[i + 1]);
+        a.h + (s - a.s) / (b.s - a.s) * (b.h - a.h)
+    }
+
+    /// Mean curvature over the stations `[from, to]` (the look-ahead window `[s, s + l_s]`): the
+    /// heading change over the window divided by its length, `(h(to) - h(from)) / (to - from)`. This
+    /// is exactly the mean of the curvature the vehicle's kinematics use ([`Road::kinematic_curvature`],
+    /// constant between samples), whatever the window; against the source's curvature (exact at the
+    /// samples, linear between them) it is exact for windows that start and end on samples, and to
+    /// within that linear interpolation at the two ends otherwise. An empty window (`to == from`) gives
+    /// the kinematic curvature at `from`. Beyond the ends the road is straight (curvature 0).
+    pub fn mean_curvature(&self, from: f64, to: f64) -> f64 {
+        let mut hint = self.search(from.clamp(self.start_s(), self.end_s()));
+        if to == from {
+            return self.kinematic_curvature(from, &mut hint);
+        }
+        let h0 = self.heading(from, &mut hint);
+        let mut hint = self.search(to.clamp(self.start_s(), self.end_s()));
+        (self.heading(to, &mut hint) - h0) / (to - from)
+    }
+
     /// Position, tangent and heading at station `s`.
     #[inline]
     pub fn point(&self, s: f64, hint: &mut usize) -> RoadPoint {
@@ -520,6 +532,331 @@ fn advance((x, y, h): (f64, f64, f64), ka: f64, kb: f64, len: f64) -> (f64, f64,
         sy += w * a.sin();
     }
     (x + sx * step / 3.0, y + sy * step / 3.0, head(len))
+}
+
+/// Where an element of a source file is, for errors: `<laneSection> (line 52)`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Where {
+    element: String,
+    line: u32,
+}
+
+impl Where {
+    #[cfg(test)]
+    fn line(line: u32) -> Self {
+        Self {
+            element: "test".into(),
+            line,
+        }
+    }
+}
+
+impl std::fmt::Display for Where {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "<{}> (line {})", self.element, self.line)
+    }
+}
+
+/// One piece of a plan view: a built-in segment (line, arc, clothoid: curvature linear in `s`,
+/// integrated by [`advance`]) or a parametric cubic (`poly3`, `paramPoly3`: exact position and heading).
+#[derive(Debug, Clone, PartialEq)]
+enum Piece {
+    Seg(Segment),
+    Cubic(cubic::Cubic),
+}
+
+impl Piece {
+    fn length(&self) -> f64 {
+        match self {
+            Piece::Seg(g) => g.length(),
+            Piece::Cubic(c) => c.length(),
+        }
+    }
+
+    /// Curvature at `sigma` metres into the piece.
+    fn curvature(&self, sigma: f64) -> f64 {
+        match self {
+            Piece::Seg(g) => g.curvature(sigma),
+            Piece::Cubic(c) => c.curvature(sigma),
+        }
+    }
+
+    /// Rate of the curvature along the piece, 1/m^2.
+    fn curvature_rate(&self, sigma: f64) -> f64 {
+        match *self {
+            Piece::Seg(Segment::Clothoid {
+                length,
+                curvature_start,
+                curvature_end,
+            }) => (curvature_end - curvature_start) / length,
+            Piece::Seg(_) => 0.0,
+            Piece::Cubic(ref c) => c.curvature_rate(sigma),
+        }
+    }
+}
+
+/// A plan view integrated and sampled: the stations, the poses and curvatures at them, and where each
+/// piece starts (its station and its origin pose: the pose at its start for a segment, the local frame's
+/// origin for a cubic).
+#[derive(Debug, Clone)]
+struct Samples {
+    s: Vec<f64>,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    h: Vec<f64>,
+    k: Vec<f64>,
+    bounds: Vec<f64>,
+    origins: Vec<(f64, f64, f64)>,
+    pieces: Vec<Piece>,
+}
+
+impl Samples {
+    fn into_road(self, name: impl Into<String>) -> Result<Road, ClientError> {
+        Road::from_samples(name, self.s, self.x, self.y, self.h, self.k)
+    }
+
+    /// Index of the piece that holds station `s` (the later one at a boundary).
+    fn piece_at(&self, s: f64) -> usize {
+        let n = self.pieces.len();
+        match self.bounds.iter().rposition(|&b| b <= s) {
+            Some(i) if i < n => i,
+            Some(_) => n - 1,
+            None => 0,
+        }
+    }
+
+    /// Curvature and its rate at station `s`.
+    fn curvature_and_rate(&self, s: f64) -> (f64, f64) {
+        let i = self.piece_at(s);
+        let sigma = s - self.bounds[i];
+        (
+            self.pieces[i].curvature(sigma),
+            self.pieces[i].curvature_rate(sigma),
+        )
+    }
+}
+
+/// `pose` composed with the local pose `(u, v, theta)`.
+fn compose((x, y, h): (f64, f64, f64), (u, v, th): (f64, f64, f64)) -> (f64, f64, f64) {
+    let (sn, cs) = h.sin_cos();
+    (x + u * cs - v * sn, y + u * sn + v * cs, h + th)
+}
+
+/// The origin whose composition with `local` is `pose`.
+fn origin_of((x, y, h): (f64, f64, f64), (u, v, th): (f64, f64, f64)) -> (f64, f64, f64) {
+    let h0 = h - th;
+    let (sn, cs) = h0.sin_cos();
+    (x - (u * cs - v * sn), y - (u * sn + v * cs), h0)
+}
+
+/// Integrate a chain of pieces from the pose `start`, sampled every `ds` metres and at the piece
+/// boundaries and the `extra` stations. Each piece starts where the previous one ends (position and
+/// heading): segments by [`advance`], cubics placed so that their start and start tangent continue the
+/// chain.
+fn integrate(
+    start: (f64, f64, f64),
+    pieces: &[Piece],
+    ds: f64,
+    extra: &[f64],
+) -> Result<Samples, ClientError> {
+    if pieces.is_empty() {
+        return Err(err("a road needs at least one segment"));
+    }
+    if ds.is_nan() || ds <= 0.0 {
+        return Err(err("sample spacing must be positive"));
+    }
+    // Piece boundaries in s.
+    let mut bounds = vec![0.0];
+    for g in pieces {
+        bounds.push(bounds.last().unwrap() + g.length());
+    }
+    let total = *bounds.last().unwrap();
+    let mut out = Samples {
+        s: Vec::new(),
+        x: Vec::new(),
+        y: Vec::new(),
+        h: Vec::new(),
+        k: Vec::new(),
+        bounds,
+        origins: vec![start; pieces.len()],
+        pieces: pieces.to_vec(),
+    };
+    let kappa = |s: f64| -> f64 {
+        let i = out.piece_at(s);
+        pieces[i].curvature(s - out.bounds[i])
+    };
+    // Stations: a uniform grid plus the piece boundaries (and the extra stations), so each interval has
+    // one smooth curvature.
+    let mut st: Vec<f64> = (0..)
+        .map(|i| i as f64 * ds)
+        .take_while(|&s| s < total - 1e-9)
+        .collect();
+    st.extend_from_slice(&out.bounds[1..]);
+    st.extend(extra.iter().copied().filter(|&s| s > 0.0 && s < total));
+    st.sort_by(|a, b| a.total_cmp(b));
+    st.dedup_by(|a, b| (*a - *b).abs() < 1e-6 * ds);
+
+    let (mut x, mut y, mut h) = start;
+    let mut xs = vec![x];
+    let mut ys = vec![y];
+    let mut hs = vec![h];
+    let mut ks = vec![kappa(0.0)];
+    let mut entered = vec![false; pieces.len()];
+    let mut origins = vec![start; pieces.len()];
+    for w in st.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let i = out.piece_at(a + 1e-9 * (b - a));
+        let b0 = out.bounds[i];
+        match &pieces[i] {
+            Piece::Seg(_) => {
+                if !entered[i] {
+                    entered[i] = true;
+                    origins[i] = (x, y, h);
+                }
+                // Curvature is linear on [a, b].
+                let (ka, kb) = (kappa_right(&kappa, a, b), kappa_left(&kappa, a, b));
+                (x, y, h) = advance((x, y, h), ka, kb, b - a);
+            }
+            Piece::Cubic(c) => {
+                if !entered[i] {
+                    entered[i] = true;
+                    origins[i] = origin_of((x, y, h), c.local(a - b0));
+                }
+                (x, y, h) = compose(origins[i], c.local(b - b0));
+            }
+        }
+        xs.push(x);
+        ys.push(y);
+        hs.push(h);
+        ks.push(kappa(b.min(total - 1e-12)));
+    }
+    out.origins = origins;
+    (out.s, out.x, out.y, out.h, out.k) = (st, xs, ys, hs, ks);
+    Ok(out)
+}
+
+/// Simpson's rule on 8 panels of `f` over `[a, b]`, the end nodes nudged inside the interval (so a
+/// piecewise formula is taken on the interval's side).
+fn simpson8(mut f: impl FnMut(f64) -> f64, a: f64, b: f64) -> f64 {
+    let n = 8;
+    let step = (b - a) / n as f64;
+    let mut sum = 0.0;
+    for j in 0..=n {
+        let w = if j == 0 || j == n {
+            1.0
+        } else if j % 2 == 1 {
+            4.0
+        } else {
+            2.0
+        };
+        let s = if j == 0 {
+            a + 1e-9 * (b - a)
+        } else if j == n {
+            b - 1e-9 * (b - a)
+        } else {
+            a + j as f64 * step
+        };
+        sum += w * f(s);
+    }
+    sum * step / 3.0
+}
+
+/// The centre of a lane as a road: at each station `s` of the reference line, the point `t(s)` to its
+/// left, with heading `h + atan2(t', 1 - k t)` and curvature
+/// `(k (a^2 + b^2) + a b' - b a') / (a^2 + b^2)^(3/2)`, `a = 1 - k t`, `b = t'` (the offset curve's; with
+/// constant `t` it is `k / (1 - k t)` and the heading is the reference line's); stations are the lane
+/// centre's own arc length `integral sqrt(a^2 + b^2) ds` (Simpson, 8 panels per interval).
+fn lane_centre_road(
+    name: String,
+    smp: &Samples,
+    lanes: &lanes::LanesSpec,
+    path: &lanes::LanePath,
+) -> Result<Road, ClientError> {
+    let centre = |s: f64| lanes.centre(path, s);
+    // The lane centre must be a curve: away from the reference line's centres of curvature, and the lane
+    // must not close.
+    let check = |s: f64| -> Result<f64, ClientError> {
+        let ([t, _, _], w) = centre(s);
+        let (k, _) = smp.curvature_and_rate(s);
+        if w.is_nan() || w < lanes::MIN_LANE_WIDTH_M {
+            return Err(err(format!(
+                "{}: lane {} is {w:.3} m wide at s = {s:.3} m; lanes that narrow below {} m (begin or \
+                 end) are not supported",
+                lanes.where_at(path, s),
+                path.first_id,
+                lanes::MIN_LANE_WIDTH_M
+            )));
+        }
+        let a = 1.0 - k * t;
+        if a.is_nan() || a < 0.1 {
+            return Err(err(format!(
+                "{}: the lane centre at s = {s:.3} m (offset {t:.3} m) lies beyond the reference line's \
+                 centre of curvature (radius {:.3} m)",
+                lanes.where_at(path, s),
+                1.0 / k.abs()
+            )));
+        }
+        Ok(a)
+    };
+    for b in lanes.breaks(path) {
+        let (lo, hi) = (smp.s[0], smp.s[smp.s.len() - 1]);
+        if b <= lo || b >= hi {
+            continue;
+        }
+        let jump = centre(b).0[0] - centre(b - 1e-9 * (1.0 + b.abs())).0[0];
+        if jump.abs() > lanes::MAX_CENTRE_JUMP_M {
+            return Err(err(format!(
+                "{}: the centre of lane {} jumps by {jump:.3} m at s = {b:.3} m (widths or offsets that \
+                 do not continue are not supported)",
+                lanes.where_at(path, b),
+                path.first_id
+            )));
+        }
+    }
+    let n = smp.s.len();
+    let (mut sc, mut xs, mut ys, mut hs, mut ks) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
+    let mut s_c = 0.0;
+    for j in 0..n {
+        let s = smp.s[j];
+        if j > 0 {
+            let (a, b) = (smp.s[j - 1], s);
+            let mut bad = None;
+            let len = simpson8(
+                |q| {
+                    let ([t, dt, _], _) = centre(q);
+                    let (k, _) = smp.curvature_and_rate(q);
+                    if let Err(e) = check(q) {
+                        bad.get_or_insert(e);
+                    }
+                    (1.0 - k * t).hypot(dt)
+                },
+                a,
+                b,
+            );
+            if let Some(e) = bad {
+                return Err(e);
+            }
+            s_c += len;
+        }
+        let a = check(s)?;
+        let ([t, dt, ddt], _) = centre(s);
+        let (k, dk) = smp.curvature_and_rate(s);
+        let (h, (sn, cs)) = (smp.h[j], smp.h[j].sin_cos());
+        let da = -(dk * t + k * dt);
+        let q = a * a + dt * dt;
+        sc.push(s_c);
+        xs.push(smp.x[j] - t * sn);
+        ys.push(smp.y[j] + t * cs);
+        hs.push(h + dt.atan2(a));
+        ks.push((k * q + a * ddt - dt * da) / (q * q.sqrt()));
+    }
+    Road::from_samples(name, sc, xs, ys, hs, ks)
 }
 
 fn kappa_right(kappa: &impl Fn(f64) -> f64, a: f64, b: f64) -> f64 {
