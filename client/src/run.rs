@@ -6,8 +6,8 @@ use dsas_control::GainSet;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::error::ClientError;
-use crate::report::{plot, summarize, trace, Summary};
-use crate::scenario::Scenario;
+use crate::report::{plot, summarize, summary, trace, Summary};
+use crate::scenario::{Scenario, ScenarioKind};
 use crate::sim::{self, Controller, Sample};
 
 #[derive(Debug, Clone)]
@@ -71,7 +71,18 @@ pub fn run_scenario(
         }
     });
     pb.finish_and_clear();
-    let summary = summarize(scn, g, &stats, &trace);
+    let mut summary = summarize(scn, g, &stats, &trace);
+    // On a curved road with a driver at the wheel, the same driver alone on the same road (in-process,
+    // deterministic): what the assistance saves the driver on the constant-radius sections.
+    if let Some(c) = summary.cornering.as_mut() {
+        if scn.kind == ScenarioKind::LaneKeeping && trace.iter().any(|s| s.driver_torque != 0.0) {
+            let mut alone = Vec::with_capacity(steps as usize);
+            sim::run(&scn.config, &scn.road, &mut sim::NoAssistance, |s| {
+                alone.push(*s)
+            });
+            c.unassisted_driver_torque_mean_abs = summary::cornering_driver_torque(&alone);
+        }
+    }
     let mut files = Vec::new();
     if let Some(o) = out {
         let dir = o.dir.join(&scn.name);

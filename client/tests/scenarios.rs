@@ -24,30 +24,46 @@ use dsas_control::{GainSet, Problem};
 
 const ROADS: &str = "../../shared/data/roads";
 const FIXTURE: &str = "tests/fixtures/default-gain-set.json";
+const CURVE_FIXTURE: &str = "tests/fixtures/curve-gain-set.json";
+
+/// The gain set of `problem`: the committed `fixture` when it is that problem's (same problem, same
+/// algorithm version), else a synthesis cached in the temporary directory.
+fn fixture_gain_set(problem: &Problem, fixture: &str) -> GainSet {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(fixture);
+    match synth::load_gain_set(&path) {
+        Ok(g)
+            if g.problem == *problem && g.algorithm_version == dsas_control::ALGORITHM_VERSION =>
+        {
+            return g
+        }
+        Ok(_) => eprintln!("{fixture} is stale: synthesising"),
+        Err(e) => eprintln!("{e}: synthesising"),
+    }
+    let dir = std::env::temp_dir().join("dsas-client-tests");
+    let cached = synth::cache_path(&dir, problem);
+    if let Ok(g) = synth::load_gain_set(&cached) {
+        return g;
+    }
+    let g = synth::synthesize_with_id(problem).expect("the problem is feasible");
+    synth::store(&dir, &g).expect("cache the gain set");
+    g
+}
 
 fn default_gain_set() -> &'static GainSet {
     static G: OnceLock<GainSet> = OnceLock::new();
+    G.get_or_init(|| fixture_gain_set(&Problem::default(), FIXTURE))
+}
+
+/// The lane-keeping scenario's gain set: the default problem with the curve design
+/// (`scenario::LANE_KEEPING_DESIGN_LATERAL_ACCEL_MPS2`). Regenerate with
+/// `dsas synth --local --lateral-accel-max 1.25 --json > client/tests/fixtures/curve-gain-set.json`.
+fn curve_gain_set() -> &'static GainSet {
+    static G: OnceLock<GainSet> = OnceLock::new();
     G.get_or_init(|| {
-        let problem = Problem::default();
-        let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join(FIXTURE);
-        match synth::load_gain_set(&fixture) {
-            Ok(g)
-                if g.problem == problem
-                    && g.algorithm_version == dsas_control::ALGORITHM_VERSION =>
-            {
-                return g
-            }
-            Ok(_) => eprintln!("{FIXTURE} is stale: synthesising"),
-            Err(e) => eprintln!("{e}: synthesising"),
-        }
-        let dir = std::env::temp_dir().join("dsas-client-tests");
-        let path = synth::cache_path(&dir, &problem);
-        if let Ok(g) = synth::load_gain_set(&path) {
-            return g;
-        }
-        let g = synth::synthesize_with_id(&problem).expect("the default problem is feasible");
-        synth::store(&dir, &g).expect("cache the gain set");
-        g
+        fixture_gain_set(
+            &scenario::scenario_problem(ScenarioKind::LaneKeeping),
+            CURVE_FIXTURE,
+        )
     })
 }
 
@@ -55,12 +71,17 @@ fn default_gain_set() -> &'static GainSet {
 #[test]
 fn the_gain_set_passes_the_independent_verification() {
     let g = default_gain_set();
-    let v = dsas_control::verify::verify_gain_set(g).expect("a well-formed gain set");
-    assert!(v.passed, "{:?}", v.failures);
-    assert!((g.output_bound - g.gamma.sqrt()).abs() < 1e-12);
+    for g in [g, curve_gain_set()] {
+        let v = dsas_control::verify::verify_gain_set(g).expect("a well-formed gain set");
+        assert!(v.passed, "{:?}", v.failures);
+        assert!((g.output_bound - g.gamma.sqrt()).abs() < 1e-12);
+    }
 }
 
 fn gain_set_for(kind: ScenarioKind) -> GainSet {
+    if kind == ScenarioKind::LaneKeeping {
+        return curve_gain_set().clone();
+    }
     let g = default_gain_set();
     let p = scenario::scenario_problem(kind);
     if p == g.problem {
@@ -157,9 +178,11 @@ fn test2_assistance_levels() {
     assert!((dsas_control::weighting::mu(&w, 0.34) - 0.28).abs() < 5e-3);
 }
 
-/// Test 3: with DS = 0 the DSAS (mu = 1) prevents the lane change; with DS = 1 the driver crosses into
-/// the left lane with mu mostly at its floor and u saturated. What does not reproduce: the car does not
-/// settle on the new lane's centre (it hunts between about 1.9 m and 2.6 m, see README).
+/// Test 3, the targets of issue 10: with DS = 0 the DSAS (mu = 1) prevents the lane change (offset
+/// < 0.5 m); with DS = 1 the driver reaches the new lane (offset >= 3.2 m by t = 75 s, within 0.25 m of
+/// its centre from then on) with median mu <= 0.3 while steering, and settles without a fight: at most
+/// two sign changes of `T_d` after t = 72 s. The lane camera associates the lane the car is in
+/// (`sim::vehicle::EgoLane`), so past the marking the DSAS keeps the new lane.
 #[test]
 fn test3_lane_change_prevented_then_achieved() {
     let (s, trace, _) = run(ScenarioKind::LaneChange, &Options::default());
@@ -167,22 +190,38 @@ fn test3_lane_change_prevented_then_achieved() {
     assert!(before.max_abs.offset < 0.1, "{before:?}");
     let d = phase(&s, "distracted");
     assert!(d.mu_min > 0.99, "DS = 0 gives full assistance: {d:?}");
-    assert!(d.max_abs.offset < 0.3, "prevented: {d:?}");
+    assert!(d.max_abs.offset < 0.5, "prevented: {d:?}");
     let a = phase(&s, "attentive");
-    assert!(a.mu_median < 0.26 && a.saturated_fraction > 0.9, "{a:?}");
-    let reached = trace
+    assert!(a.mu_median <= 0.3, "{a:?}");
+    let at_75 = trace.iter().find(|x| x.t >= 75.0).expect("t = 75 s").offset;
+    let after: Vec<f64> = trace
         .iter()
-        .filter(|x| (65.0..75.0).contains(&x.t))
+        .filter(|x| x.t >= 75.0)
         .map(|x| x.offset)
-        .fold(f64::MIN, f64::max);
-    assert!(
-        reached > 2.3,
-        "the car crosses into the left lane: max offset {reached}"
+        .collect();
+    let worst = after
+        .iter()
+        .map(|o| (o - dsas_client::scenario::LANE_WIDTH_M).abs())
+        .fold(0.0, f64::max);
+    let torques: Vec<f64> = trace
+        .iter()
+        .filter(|x| x.t > 72.0 && x.driver_torque != 0.0)
+        .map(|x| x.driver_torque)
+        .collect();
+    let sign_changes = torques.windows(2).filter(|w| w[0] * w[1] < 0.0).count();
+    eprintln!(
+        "test 3: offset {at_75:.3} m at 75 s, at most {worst:.3} m from the new centre after, \
+         median mu {:.3} while steering, {sign_changes} sign changes of T_d after 72 s",
+        a.mu_median
     );
-    let end = phase(&s, "new lane");
+    assert!(at_75 >= 3.2, "offset {at_75} m at t = 75 s");
     assert!(
-        end.offset_end_m > 1.75 && end.max_abs.offset < 3.5,
-        "{end:?}"
+        worst <= 0.25,
+        "{worst} m from the new lane's centre after 75 s"
+    );
+    assert!(
+        sign_changes <= 2,
+        "{sign_changes} sign changes of T_d after 72 s"
     );
 }
 
@@ -312,6 +351,124 @@ fn lane_keeping_drives_the_opendrive_test_roads() {
             last.s
         );
     }
+}
+
+/// The curved roads of the issue-10 targets: the two OpenDRIVE test roads and the esmini road.
+fn curved_roads() -> Vec<PathBuf> {
+    let tests = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/roads");
+    let mut v = vec![
+        tests.join("circle_r300.xodr"),
+        tests.join("curve_r100_clothoids.xodr"),
+    ];
+    v.extend(road("esmini_curves.xodr"));
+    v
+}
+
+/// Hands off (`--engagement 0`) at the default 1 m/s^2 profile, the car keeps its lane on curved roads:
+/// (24) everywhere and max `|y_l|` <= 0.3 m (the law's curvature feedforward and the feedback around the
+/// cornering equilibrium, (8c)).
+#[test]
+fn hands_off_the_car_keeps_its_lane_in_curves() {
+    for path in curved_roads() {
+        let opts = Options {
+            road_file: Some(path.clone()),
+            engagement: Some(0.0),
+            ..Default::default()
+        };
+        let (s, _, _) = run(ScenarioKind::LaneKeeping, &opts);
+        let name = path.file_name().unwrap().to_string_lossy();
+        eprintln!(
+            "{name}: hands off, max |y_l| {:.3} m, max |y_front| {:.3} m, cornering {:?}",
+            s.max_abs.y_l, s.max_abs.y_front, s.cornering
+        );
+        assert_eq!(s.law_fault_steps, 0, "{name}");
+        assert!(s.constraints_respected, "{name}: {:?}", s.max_abs);
+        assert!(s.max_abs.y_l <= 0.3, "{name}: {:?}", s.max_abs);
+        assert!(s.cornering.is_some(), "{name} has constant-radius sections");
+    }
+}
+
+/// An ordinary driver on the curved roads and the Satory track: (24) respected; on the constant-radius
+/// sections the driver's mean `|T_d|` is at most half of what the same driver needs alone, and the
+/// assistance does not oppose the driver (same sign, or `|T_c|` < 0.5 N m) in at least 95 % of samples.
+#[test]
+fn an_ordinary_driver_is_helped_not_opposed_in_curves() {
+    let mut roads = curved_roads();
+    roads.extend(road("satory_livic_right_lane_centre.csv"));
+    for path in roads {
+        let opts = Options {
+            road_file: Some(path.clone()),
+            ..Default::default()
+        };
+        let (s, _, _) = run(ScenarioKind::LaneKeeping, &opts);
+        let name = path.file_name().unwrap().to_string_lossy();
+        let c = s.cornering.clone().expect("constant-radius sections");
+        eprintln!(
+            "{name}: driver, max |y_l| {:.3} m, cornering {c:?}",
+            s.max_abs.y_l
+        );
+        assert_eq!(s.law_fault_steps, 0, "{name}");
+        assert!(s.constraints_respected, "{name}: {:?}", s.max_abs);
+        let alone = c
+            .unassisted_driver_torque_mean_abs
+            .expect("the baseline ran");
+        assert!(
+            c.driver_torque_mean_abs <= 0.5 * alone,
+            "{name}: |T_d| {} with assistance, {alone} alone",
+            c.driver_torque_mean_abs
+        );
+        assert!(c.assist_agrees_fraction >= 0.95, "{name}: {c:?}");
+    }
+}
+
+/// A controller that sends no curvature at all (the field absent: a straight road by definition), as a
+/// client of the paper's law would.
+struct WithoutCurvature(LocalController);
+
+impl dsas_client::sim::Controller for WithoutCurvature {
+    fn describe(&self) -> String {
+        "local, no curvature".into()
+    }
+
+    fn step(
+        &mut self,
+        seq: u64,
+        t: f64,
+        input: &dsas_control::LawInput,
+    ) -> Result<dsas_control::LawOutput, dsas_client::sim::controller::Unavailable> {
+        let mut i = *input;
+        assert_eq!(i.curvature, 0.0, "a straight road measures no curvature");
+        i.curvature = f64::NAN; // never read: the sample below carries no curvature
+        let mut sample = dsas_control::safety::Sample::from(&i);
+        sample.curvature = None;
+        self.0.step_sample(seq, t, &sample)
+    }
+}
+
+/// On a straight road the curvature path changes nothing: with the curve gain set (a feedforward budget),
+/// a run whose controller receives the measured curvature (0) and one whose controller receives none
+/// give the same trace bit for bit.
+#[test]
+fn on_straight_roads_the_curvature_path_changes_nothing() {
+    let g = curve_gain_set();
+    assert!(g.feedforward_budget_nm > 0.0);
+    // Test 1's road is straight (Test 2's has arcs).
+    let scn = scenario::build(ScenarioKind::WindGust, &Options::default()).unwrap();
+    let a = run_scenario(&scn, g, &mut LocalController::new(g), None, true).unwrap();
+    let b = run_scenario(
+        &scn,
+        g,
+        &mut WithoutCurvature(LocalController::new(g)),
+        None,
+        true,
+    )
+    .unwrap();
+    assert!(a.trace.len() > 50_000);
+    assert!(a
+        .trace
+        .iter()
+        .all(|x| x.curvature == 0.0 && x.feedforward == 0.0));
+    assert!(a.trace == b.trace, "same trace, bit for bit");
 }
 
 fn dsas() -> std::process::Command {

@@ -17,7 +17,7 @@ pub enum ControlError {
     /// Theorem 1 has no solution for this design at the requested wind bound.
     #[error(
         "design infeasible: solver status {solver_status} at wind bound {wind_bound_n:.3} N; \
-         the largest admissible wind bound is {max_wind_bound_n:.3} N"
+         the largest admissible wind bound over the tau_1 candidates is {max_wind_bound_n:.3} N"
     )]
     Infeasible {
         /// Clarabel's status for the gamma problem.
@@ -30,7 +30,7 @@ pub enum ControlError {
 
     /// A curve channel's explicit bound is at or beyond what Theorem 1 admits (docs/theorem1.md, "Bounds").
     #[error(
-        "design infeasible: {field} asks for a bound of {bound:.4}; the largest admissible is {capacity:.4}"
+        "design infeasible: {field} asks for a bound of {bound:.4}; the largest admissible over the tau_1 candidates is {capacity:.4}"
     )]
     InfeasibleCurve {
         /// The design field, e.g. `design.lateral_jerk_bound_mps3`.

@@ -383,12 +383,6 @@ mod tests {
 
     /// The law as it was before curves (dsas-theorem1/2), for the bit-for-bit comparison.
     fn straight_law(law: &PdcLaw, input: &LawInput) -> LawOutput {
-        if let Some(f) = law.fault(input) {
-            return LawOutput {
-                fault: Some(f),
-                ..Default::default()
-            };
-        }
         let x = &input.state;
         let th = law.pre.theta_d(input.driver_torque, input.driver_state);
         let m = law.pre.mu(th);
@@ -421,6 +415,7 @@ mod tests {
             feedforward: 0.0,
             beyond_curvature_bound: false,
             fault: None,
+            ramping: false,
         }
     }
 
@@ -537,9 +532,6 @@ mod tests {
             assert!((o.assist_torque - o.feedforward).abs() < 1e-9);
         }
         assert!(beyond > 1000);
-        let mut bad = samples(1)[0];
-        bad.curvature = f64::NAN;
-        assert_eq!(law.evaluate(&bad).fault, Some(Fault::NonFiniteCurvature));
     }
 
     #[test]

@@ -437,10 +437,12 @@ impl SafetyStage {
     }
 }
 
-/// Every output of the law finite: `theta_d`, `mu`, the memberships, `u`, `sat(u)`, `T_c`, `x' P x`.
+/// Every output of the law finite: `theta_d`, `mu`, the memberships, `u`, `sat(u)`, `T_ff`, `T_c`,
+/// `e' P e`.
 #[inline]
 fn finite_output(o: &LawOutput) -> bool {
     o.theta_d.is_finite()
+        && o.feedforward.is_finite()
         && o.mu.is_finite()
         && o.memberships.iter().all(|e| e.is_finite())
         && o.u.is_finite()

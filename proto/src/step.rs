@@ -77,6 +77,8 @@ impl pb::StepResponse {
                 .into(),
             fault_field: out.fault.map(|f| f.field).unwrap_or_default().to_owned(),
             ramping: out.ramping,
+            feedforward: out.feedforward,
+            beyond_curvature_bound: out.beyond_curvature_bound,
         }
     }
 
@@ -143,9 +145,8 @@ impl TryFrom<&pb::StepResponse> for LawOutput {
             in_invariant_set: r.in_invariant_set,
             fault: r.law_fault()?,
             ramping: r.ramping,
-            // dsas.v1.StepResponse does not carry the feedforward yet (issue 10 item 7).
-            feedforward: 0.0,
-            beyond_curvature_bound: false,
+            feedforward: r.feedforward,
+            beyond_curvature_bound: r.beyond_curvature_bound,
         })
     }
 }

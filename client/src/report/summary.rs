@@ -111,8 +111,83 @@ pub struct Summary {
     /// Times the control source was re-established after a loss (a remote server's stream re-opened).
     pub controller_reconnects: u64,
     pub law_fault_steps: u64,
+    /// On curved roads: the constant-radius sections (see [`Cornering`]); absent on straight roads.
+    pub cornering: Option<Cornering>,
     pub phases: Vec<PhaseSummary>,
     pub notes: Vec<String>,
+}
+
+/// Smallest `|kappa|` of a constant-radius section, 1/m (a 1 km radius).
+pub const CORNER_MIN_CURVATURE: f64 = 1e-3;
+/// A sample is on a constant-radius section when the curvature over its look-ahead window (the measured
+/// one) is within this fraction of the curvature at the vehicle: no clothoid under the car or ahead.
+pub const CORNER_CONSTANT_TOLERANCE: f64 = 0.01;
+/// Below this `|T_c|` (or `|T_d|`), N m, the assistance counts as not opposing the driver whatever the signs.
+pub const OPPOSITION_FLOOR_NM: f64 = 0.5;
+
+/// The samples on constant-radius sections of a curved road and what driver and assistance do there.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub struct Cornering {
+    /// Samples with `|kappa(s)| >= CORNER_MIN_CURVATURE` and the look-ahead mean within
+    /// `CORNER_CONSTANT_TOLERANCE` of it.
+    pub samples: u64,
+    pub driver_torque_mean_abs: f64,
+    pub assist_torque_mean_abs: f64,
+    pub feedforward_mean_abs: f64,
+    /// Share of these samples where the assistance does not oppose the driver: `T_c` and `T_d` of the same
+    /// sign, or either below `OPPOSITION_FLOOR_NM` (hands off, nothing to oppose).
+    pub assist_agrees_fraction: f64,
+    pub max_abs_y_l: f64,
+    /// The driver's mean `|T_d|` on the same sections with no assistance at all (the same scenario run
+    /// in-process with the driver alone), when it was run.
+    pub unassisted_driver_torque_mean_abs: Option<f64>,
+    /// Share of all samples whose measured curvature is beyond the gain set's `kappa_max(v_x)`.
+    pub beyond_curvature_bound_fraction: f64,
+}
+
+/// A sample on a constant-radius section.
+pub fn on_constant_radius(s: &Sample) -> bool {
+    s.road_curvature.abs() >= CORNER_MIN_CURVATURE
+        && (s.curvature - s.road_curvature).abs()
+            <= CORNER_CONSTANT_TOLERANCE * s.road_curvature.abs()
+}
+
+/// The driver's mean `|T_d|` over the constant-radius samples of `trace` (None without any).
+pub fn cornering_driver_torque(trace: &[Sample]) -> Option<f64> {
+    let v: Vec<f64> = trace
+        .iter()
+        .filter(|s| on_constant_radius(s))
+        .map(|s| s.driver_torque.abs())
+        .collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// [`Cornering`] of `trace`, None when it has no constant-radius sample.
+pub fn cornering(trace: &[Sample]) -> Option<Cornering> {
+    let on: Vec<&Sample> = trace.iter().filter(|s| on_constant_radius(s)).collect();
+    if on.is_empty() {
+        return None;
+    }
+    let n = on.len() as f64;
+    let mean = |f: &dyn Fn(&Sample) -> f64| on.iter().map(|s| f(s)).sum::<f64>() / n;
+    let agrees = |s: &Sample| {
+        s.assist_torque.abs() < OPPOSITION_FLOOR_NM
+            || s.driver_torque.abs() < OPPOSITION_FLOOR_NM
+            || s.assist_torque * s.driver_torque > 0.0
+    };
+    Some(Cornering {
+        samples: on.len() as u64,
+        driver_torque_mean_abs: mean(&|s| s.driver_torque.abs()),
+        assist_torque_mean_abs: mean(&|s| s.assist_torque.abs()),
+        feedforward_mean_abs: mean(&|s| s.feedforward.abs()),
+        assist_agrees_fraction: on.iter().filter(|s| agrees(s)).count() as f64 / n,
+        max_abs_y_l: on.iter().map(|s| s.y_l.abs()).fold(0.0, f64::max),
+        unassisted_driver_torque_mean_abs: None,
+        beyond_curvature_bound_fraction: trace.iter().filter(|s| s.beyond_curvature_bound).count()
+            as f64
+            / trace.len().max(1) as f64,
+    })
 }
 
 fn phase_summary(p: &Phase, trace: &[Sample], c: &StateConstraints) -> PhaseSummary {
@@ -197,6 +272,7 @@ pub fn summarize(scn: &Scenario, g: &GainSet, stats: &RunStats, trace: &[Sample]
         first_controller_outage: stats.first_outage.clone(),
         controller_reconnects: stats.reconnects,
         law_fault_steps: stats.fault_steps,
+        cornering: cornering(trace),
         phases: scn
             .phases
             .iter()

@@ -15,7 +15,7 @@ use crate::error::ClientError;
 use crate::sim::driver::HumanDriverParams;
 use crate::sim::engine::DEFAULT_DT_S;
 use crate::sim::speed::{RoadSpeed, SpeedProfile};
-use crate::sim::vehicle::PlantExtras;
+use crate::sim::vehicle::{LaneLayout, PlantExtras};
 use crate::sim::{DriverKind, Interp, Profile, Road, RoadOptions, Segment, SimConfig};
 
 /// The scenarios `dsas run` knows.
@@ -116,6 +116,10 @@ pub const LANE_CHANGE_DRIVER_TORQUE_LIMIT_NM: f64 = 8.0;
 /// Lane keeping: the driver's engagement and the speed profile's lateral-acceleration bound.
 pub const LANE_KEEPING_ENGAGEMENT: f64 = 1.0;
 pub const LANE_KEEPING_LATERAL_ACCEL_MPS2: f64 = 1.0;
+/// Lane keeping: the lateral acceleration `a_max` the gain set's curve design covers (the feedforward
+/// budget, `kappa_max(v_x) = a_max / v_x^2`), m/s^2: the speed profile's 1 m/s^2 and a margin for the
+/// speed regulator's lag into a bend and for the look-ahead mean running ahead of the profile.
+pub const LANE_KEEPING_DESIGN_LATERAL_ACCEL_MPS2: f64 = 1.25;
 /// Lane width: the lane change target, m.
 pub const LANE_WIDTH_M: f64 = 3.5;
 
@@ -125,6 +129,9 @@ pub fn scenario_problem(kind: ScenarioKind) -> Problem {
     let mut p = Problem::default();
     if kind == ScenarioKind::LaneChange {
         p.driver.max_torque_nm = LANE_CHANGE_MAX_DRIVER_TORQUE_NM;
+    }
+    if kind == ScenarioKind::LaneKeeping {
+        p.design.lateral_accel_max_mps2 = LANE_KEEPING_DESIGN_LATERAL_ACCEL_MPS2;
     }
     p
 }
@@ -154,6 +161,7 @@ fn base_config(duration: f64, speed: f64, driver: DriverKind) -> SimConfig {
         start_offset_m: 0.0,
         start_heading_rad: 0.0,
         start_speed_mps: speed,
+        lanes: None,
     }
 }
 
@@ -328,6 +336,14 @@ fn lane_change(opts: &Options, problem: &Problem) -> Result<Scenario, ClientErro
     };
     let mut cfg = base_config(80.0, v, driver_kind(opts, problem, human));
     cfg.target_offset = Profile::new(Interp::Smooth, vec![(60.0, 0.0), (72.0, LANE_WIDTH_M)]);
+    // A two-lane road: the lane camera measures relative to the lane the car is in, so once the car is
+    // across the marking the DSAS keeps the new lane (the cause of the old hunting: it kept pulling the car
+    // back to the old lane's centre while the driver held the new one).
+    cfg.lanes = Some(LaneLayout {
+        width_m: LANE_WIDTH_M,
+        left: 1,
+        right: 0,
+    });
     cfg.driver_state = Profile::steps(1.0, &[(60.0, 0.0), (65.0, 1.0)]);
     Ok(Scenario {
         kind: ScenarioKind::LaneChange,
@@ -401,7 +417,7 @@ fn lane_keeping(opts: &Options, problem: &Problem) -> Result<Scenario, ClientErr
         title: format!("Lane keeping on {name}"),
         description: format!(
             "An ordinary attentive driver (DS = 1) and the controller follow {name} ({:.0} m); speed \
-             capped at {v_cap:.0} m/s and by a 2 m/s^2 lateral acceleration, \
+             capped at {v_cap:.0} m/s and by a {a_lat} m/s^2 lateral acceleration, \
              never below the gain set's {:.0} m/s.",
             road.length(),
             d.speed_min_mps

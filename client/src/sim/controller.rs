@@ -35,6 +35,16 @@ impl LocalController {
             stage: SafetyStage::new(PdcLaw::from_gain_set(g), DEFAULT_RAMP_RATE),
         }
     }
+
+    /// The stage's output for a sample as it would arrive on the wire (measurements may be absent).
+    pub fn step_sample(
+        &mut self,
+        seq: u64,
+        t: f64,
+        sample: &Sample,
+    ) -> Result<LawOutput, Unavailable> {
+        Ok(self.stage.step(seq, t, sample))
+    }
 }
 
 impl Controller for LocalController {

@@ -20,7 +20,9 @@ use super::fastmath;
 use super::profile::Profile;
 use super::road::{Road, RoadCursor};
 use super::speed::{SpeedProfile, SpeedRegulator};
-use super::vehicle::{measure, q, LaneMeasurement, Plant, PlantExtras, PlantInput, PlantState};
+use super::vehicle::{
+    measure, q, EgoLane, LaneLayout, LaneMeasurement, Plant, PlantExtras, PlantInput, PlantState,
+};
 
 /// Integration step of every scenario unless overridden: 1 ms (1 kHz, the rate of the control loop).
 pub const DEFAULT_DT_S: f64 = 1e-3;
@@ -59,6 +61,9 @@ pub struct SimConfig {
     pub start_offset_m: f64,
     pub start_heading_rad: f64,
     pub start_speed_mps: f64,
+    /// Lanes beside the driven one: the lane camera then measures `psi_l`, `y_l` relative to the lane the
+    /// car is in ([`EgoLane`]). None: always relative to the driven line.
+    pub lanes: Option<LaneLayout>,
 }
 
 /// One step of the trace: every signal of the loop.
@@ -81,7 +86,10 @@ pub struct Sample {
     pub y_front: f64,
     pub delta: f64,
     pub delta_dot: f64,
+    /// Curvature of the road at the vehicle's station, 1/m.
     pub road_curvature: f64,
+    /// The curvature sent to the law: the mean over the look-ahead window `[s, s + l_s]`, 1/m.
+    pub curvature: f64,
     pub wind_n: f64,
     pub driver_state: f64,
     pub engagement: f64,
@@ -92,6 +100,10 @@ pub struct Sample {
     pub assist_torque: f64,
     pub u: f64,
     pub u_sat: f64,
+    /// The feedforward part of `assist_torque` (8c), N m.
+    pub feedforward: f64,
+    /// The measured curvature is beyond the gain set's `kappa_max(v_x)`: the certificate does not cover it.
+    pub beyond_curvature_bound: bool,
     pub saturated: bool,
     pub mu: f64,
     pub theta_d: f64,
@@ -185,11 +197,15 @@ pub fn run(
     };
     let y_front_arm = vp.front_axle_distance_m - vp.look_ahead_m;
     let mut la_guess: Option<f64> = None;
+    let mut ego_lane = cfg.lanes.map(EgoLane::new);
     // An outage ramps the torque down (and the return up) as the safety stage does a fault.
     let mut outage_ramp = TorqueRamp::new(DEFAULT_RAMP_RATE);
     for k in 0..steps {
         let t = k as f64 * dt;
-        let m = measure(road, vp, &x, &mut hint, &mut la_hint, la_guess);
+        let mut m = measure(road, vp, &x, &mut hint, &mut la_hint, la_guess);
+        if let Some(ego) = ego_lane.as_mut() {
+            m.x[3] -= ego.update(x[q::E]).1;
+        }
         la_guess = Some(m.s_look_ahead + dt * x[q::VX]);
         let v_x = x[q::VX];
         let s = x[q::S];
@@ -208,8 +224,10 @@ pub fn run(
             v_x,
             driver_torque: t_d,
             driver_state: ds,
-            // The road's curvature is not sent yet (issue 10 item 8).
-            curvature: 0.0,
+            // What the lane camera reports: the mean curvature of the lane centre over the look-ahead
+            // window [s, s + l_s] (dsas_control::cornering, the one definition the law and the synthesis
+            // use).
+            curvature: road.mean_curvature(s, s + vp.look_ahead_m),
         };
         let (law, ok) = match controller.step(k, t, &input) {
             Ok(o) => (o, true),
@@ -262,6 +280,7 @@ pub fn run(
             delta: x[q::DELTA],
             delta_dot: x[q::DDELTA],
             road_curvature: road.curvature(s, &mut k_hint),
+            curvature: input.curvature,
             wind_n: wind,
             driver_state: ds,
             engagement,
@@ -272,6 +291,8 @@ pub fn run(
             assist_torque: t_c,
             u: law.u,
             u_sat: law.u_sat,
+            feedforward: law.feedforward,
+            beyond_curvature_bound: law.beyond_curvature_bound,
             saturated: law.saturated,
             mu: law.mu,
             theta_d: law.theta_d,

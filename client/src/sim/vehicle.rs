@@ -319,6 +319,49 @@ pub fn measure(
     }
 }
 
+/// The lanes beside the driven one, for the camera's lane association: the driven line is the centre of
+/// lane 0; lanes `1..=left` lie to its left and `-right..=-1` to its right, each `width_m` wide.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LaneLayout {
+    pub width_m: f64,
+    pub left: u32,
+    pub right: u32,
+}
+
+/// Hysteresis of the lane association, m: the ego lane changes once the centre of gravity is this far
+/// past the marking, so that a car on the marking does not flip between the two lanes.
+pub const LANE_ASSOCIATION_HYSTERESIS_M: f64 = 0.2;
+
+/// The ego lane, as a lane camera associates it: the lane whose markings the centre of gravity is
+/// between. A camera measures `psi_l` and `y_l` relative to that lane, so after a lane change the
+/// assistance keeps the new lane rather than pulling back to the old one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EgoLane {
+    layout: LaneLayout,
+    lane: i64,
+}
+
+impl EgoLane {
+    pub fn new(layout: LaneLayout) -> Self {
+        Self { layout, lane: 0 }
+    }
+
+    /// The ego lane for the centre of gravity's offset `e` (m, > 0 left of the driven line), and the
+    /// offset of its centre, m.
+    pub fn update(&mut self, e: f64) -> (i64, f64) {
+        let w = self.layout.width_m;
+        let h = LANE_ASSOCIATION_HYSTERESIS_M;
+        let (lo, hi) = (-i64::from(self.layout.right), i64::from(self.layout.left));
+        while self.lane < hi && e > (self.lane as f64 + 0.5) * w + h {
+            self.lane += 1;
+        }
+        while self.lane > lo && e < (self.lane as f64 - 0.5) * w - h {
+            self.lane -= 1;
+        }
+        (self.lane, self.lane as f64 * w)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -462,5 +505,24 @@ mod tests {
             x[q::R],
             r_lin
         );
+    }
+
+    #[test]
+    fn the_ego_lane_changes_past_the_marking_with_hysteresis() {
+        let mut ego = EgoLane::new(LaneLayout {
+            width_m: 3.5,
+            left: 1,
+            right: 0,
+        });
+        assert_eq!(ego.update(1.9), (0, 0.0), "on the marking: still lane 0");
+        assert_eq!(ego.update(1.96), (1, 3.5), "0.21 m past it: lane 1");
+        assert_eq!(
+            ego.update(1.6),
+            (1, 3.5),
+            "back on the marking: still lane 1"
+        );
+        assert_eq!(ego.update(1.5), (0, 0.0));
+        assert_eq!(ego.update(9.0), (1, 3.5), "no lane beyond the layout");
+        assert_eq!(ego.update(-9.0), (0, 0.0));
     }
 }

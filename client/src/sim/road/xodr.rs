@@ -368,8 +368,11 @@ mod tests {
                 assert!((road.curvature(s, &mut hint) - 1.0 / rc).abs() < 1e-12);
                 assert!((road.kinematic_curvature(s, &mut hint) - 1.0 / rc).abs() < 1e-9);
                 // kappa_c = kappa / (1 - kappa t) and the mean over a look-ahead window is the same.
-                let mean = road.mean_curvature(s, s + 15.3);
-                assert!((mean - (1.0 / r) / (1.0 - t / r)).abs() < 1e-9, "{mean}");
+                // (Within the road: beyond its end the road continues straight.)
+                if s + 15.3 <= road.end_s() {
+                    let mean = road.mean_curvature(s, s + 15.3);
+                    assert!((mean - (1.0 / r) / (1.0 - t / r)).abs() < 1e-9, "{mean}");
+                }
             }
         }
     }
@@ -482,8 +485,9 @@ mod tests {
                 (1.0 + (3.0 * d * x * x).powi(2)).sqrt() * u / n as f64
             })
             .sum();
+        // The road's curvature is sampled every 0.5 m and linear between samples: 1e-8 of 3e-3.
         let k = road.curvature(50.0 + arc, &mut hint);
-        assert!((k - k_expect).abs() < 1e-9, "{k} {k_expect}");
+        assert!((k - k_expect).abs() < 1e-8, "{k} {k_expect}");
         let p = road.point(50.0 + arc, &mut hint);
         assert!(
             (p.x - (50.0 + u)).abs() < 1e-6 && (p.y - d * u.powi(3)).abs() < 1e-6,
@@ -513,13 +517,15 @@ mod tests {
         for (lane, t) in cases {
             let road = test_road("lanes_offset.xodr", lane);
             let (mut h, mut hr) = (0, 0);
-            let mut s_ref_prev = -1.0;
+            let mut s_ref_prev: f64 = -1.0;
             let mut s = 0.0;
             while s < road.end_s() {
                 let p = road.point(s, &mut h);
                 let (s_ref, lat) = rf.project(p.x, p.y, s_ref_prev.max(0.0) + 0.1, &mut hr);
+                // The lane centre is sampled every 0.5 m: across the kink of lane -1's width at
+                // s = 300 m (its slope 0.0025 ends there) the chord is off by up to ~3e-4 m.
                 assert!(
-                    (lat - t(s_ref)).abs() < 1e-6,
+                    (lat - t(s_ref)).abs() < 3e-4,
                     "{lane:?} s = {s}: {lat} vs {}",
                     t(s_ref)
                 );
