@@ -277,6 +277,69 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
     }
 }
 
+/// Lane keeping on a curve through the server equals the local run (1e-9): the measured curvature
+/// crosses the wire and the server's law adds the same feedforward.
+#[test]
+fn lane_keeping_on_a_curve_remote_equals_local() {
+    let tmp = tempfile::tempdir().unwrap();
+    let server = start_server(&tmp.path().join("store"));
+    let url = server.url();
+    let road = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/roads/circle_r300.xodr");
+    let road = road.to_str().unwrap();
+    let (remote_dir, local_dir) = (tmp.path().join("remote"), tmp.path().join("local"));
+    let common = ["--road", road, "--duration", "20", "--no-plots", "--quiet"];
+    let mut a = vec!["run", "lane-keeping", "--server", &url, "--out"];
+    a.push(remote_dir.to_str().unwrap());
+    a.extend(common);
+    dsas(&a);
+    // The same gain set, from the server's store (no second synthesis).
+    let problem = tmp.path().join("problem.json");
+    std::fs::write(
+        &problem,
+        serde_json::to_string(&dsas_client::scenario::scenario_problem(
+            dsas_client::scenario::ScenarioKind::LaneKeeping,
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let g_path = tmp.path().join("gain-set.json");
+    dsas(&[
+        "synth",
+        "--server",
+        &url,
+        "--problem",
+        problem.to_str().unwrap(),
+        "--json",
+        "--out",
+        g_path.to_str().unwrap(),
+    ]);
+    assert_eq!(server.metric("dsas_syntheses_total"), 1.0);
+    let mut b = vec!["run", "lane-keeping", "--local", "--gain-set"];
+    b.push(g_path.to_str().unwrap());
+    b.push("--out");
+    b.push(local_dir.to_str().unwrap());
+    b.extend(common);
+    dsas(&b);
+    let (hr, rr) = trace(&remote_dir.join("lane-keeping/trace.csv"));
+    let (hl, rl) = trace(&local_dir.join("lane-keeping/trace.csv"));
+    assert_eq!(hr, hl);
+    assert_eq!(rr.len(), 20_000);
+    assert_eq!(rr.len(), rl.len());
+    let col = |n: &str| hr.iter().position(|c| c == n).expect(n);
+    let (ff, k) = (col("feedforward"), col("curvature"));
+    assert!(rr.iter().all(|r| r[k] > 0.003), "a left circle: curvature sent");
+    assert!(rr.iter().skip(1).all(|r| r[ff] > 5.0), "the feedforward acts");
+    let mut worst = 0.0f64;
+    for (x, y) in rr.iter().zip(&rl) {
+        for (u, v) in x.iter().zip(y) {
+            if !u.is_nan() {
+                worst = worst.max((u - v).abs());
+            }
+        }
+    }
+    assert!(worst <= 1e-9, "remote and local traces differ by {worst}");
+}
+
 #[test]
 fn an_unreachable_server_is_an_outage_with_backoff_not_a_hang() {
     // A port with nothing behind it.
