@@ -64,6 +64,15 @@ pub fn retarget_activity(g: &GainSet, driver: &DriverParams) -> Result<GainSet, 
     Ok(out)
 }
 
+/// The gain set `g` for `problem`, which has the same Theorem 1 data ([`same_theorem`]: they differ
+/// at most in law-only parameters, the activity normalisation, the weighting or the drag), with
+/// `problem`'s id.
+fn retarget(g: &GainSet, problem: &Problem) -> Result<GainSet, ClientError> {
+    let mut out = dsas_control::retarget::with_law_parameters(g, problem)?;
+    out.id = gain_set_id(&out.problem);
+    Ok(out)
+}
+
 /// Where a gain set of `problem` is cached under `dir`.
 pub fn cache_path(dir: &Path, problem: &Problem) -> PathBuf {
     dir.join(format!("{}.json", gain_set_id(problem)))
@@ -71,8 +80,7 @@ pub fn cache_path(dir: &Path, problem: &Problem) -> PathBuf {
 
 /// The gain set of `problem`: from the cache directory when present there, else synthesised (and stored
 /// there). A problem with the same Theorem 1 data as a cached one ([`same_theorem`]: they differ at most
-/// in the driver-activity normalisation) is retargeted (see [`retarget_activity`]) rather than solved
-/// again.
+/// in law-only parameters) is retargeted rather than solved again.
 pub fn obtain(
     problem: &Problem,
     cache: Option<&Path>,
@@ -91,7 +99,7 @@ pub fn obtain(
             {
                 let Ok(g) = load_gain_set(p) else { continue };
                 if same_theorem(&g.problem, problem) {
-                    if let Ok(r) = retarget_activity(&g, &problem.driver) {
+                    if let Ok(r) = retarget(&g, problem) {
                         store(dir, &r)?;
                         return Ok((r, "cache (activity retargeted)"));
                     }

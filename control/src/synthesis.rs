@@ -73,23 +73,47 @@ pub fn wind_capacity(p: &Problem, tau_1: f64) -> Result<(f64, String, u32), Cont
     let (Some(f), Some(cert)) = (solved.wind_capacity_n, &solved.certificate) else {
         return Ok((0.0, status, iterations));
     };
-    let at_f = instance(p, tau_1, f, Objective::WindCapacity);
-    let rejected = match gains(cert, &at_f.d) {
-        Err(e) => e.to_string(),
-        Ok((k, _)) => {
-            let v = verify(&at_f, &p.vehicle, &p.driver, cert, &k);
-            if v.passed {
-                return Ok((f, status, iterations));
-            }
-            v.failures.join("; ")
+    let verdict = |bound: f64| -> Result<(), String> {
+        let at = instance(p, tau_1, bound, Objective::WindCapacity);
+        let (k, _) = gains(cert, &at.d).map_err(|e| e.to_string())?;
+        let v = verify(&at, &p.vehicle, &p.driver, cert, &k);
+        if v.passed {
+            Ok(())
+        } else {
+            Err(v.failures.join("; "))
         }
     };
+    let rejected = match verdict(f) {
+        Ok(()) => return Ok((f, status, iterations)),
+        Err(e) => e,
+    };
+    // The optimum sits on the margins by construction, and the solver's tolerance can leave a check a
+    // little short of the half margin the verification demands. The same certificate at a slightly
+    // smaller bound (the feasible set is closed downwards: docs/theorem1.md) is the capacity then, if it
+    // verifies there.
+    for backoff in CAPACITY_BACKOFF {
+        let bound = f * (1.0 - backoff);
+        if verdict(bound).is_ok() {
+            return Ok((
+                bound,
+                format!(
+                    "{status}; verified at {bound:.4} N ({backoff:.0e} below the solver's {f:.4} N: {rejected})"
+                ),
+                iterations,
+            ));
+        }
+    }
     Ok((
         0.0,
         format!("{status}; certificate rejected at {f:.3} N: {rejected}"),
         iterations,
     ))
 }
+
+/// The relative back-offs tried, in order, when a capacity's certificate misses the verification's half
+/// margin at the solver's optimum ([`wind_capacity`]): the first bound at which the same certificate
+/// verifies is the capacity; none (1 % at most): the capacity is 0 at that `tau_1`, as before.
+pub const CAPACITY_BACKOFF: [f64; 9] = [1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3, 3e-3, 1e-2];
 
 struct Best {
     inst: Instance,
@@ -204,11 +228,21 @@ pub fn synthesize(p: &Problem) -> Result<GainSet, ControlError> {
     };
 
     if wind >= capacity {
-        // Solve the gamma problem anyway at the most capable tau_1 to report the solver's own verdict.
+        // The capacity problems are the proof: at each candidate, no certificate admits a wind bound
+        // beyond its capacity, unless a capacity solve gave up (then nothing is proved). Solve the gamma
+        // problem anyway at the most capable tau_1 to report the solver's own verdict.
         let tau_1 = trials[best_idx].tau_1;
         let solved = solve(&instance(p, tau_1, wind.max(1e-9), Objective::Gamma))?;
+        let gamma_status = format!("{:?}", solved.solution.status);
+        if trials.iter().any(|t| solver_gave_up(&t.capacity_status)) {
+            return Err(infeasible_or_solver_failure(
+                trials.iter().map(|t| t.capacity_status.clone()).collect(),
+                wind,
+                capacity,
+            ));
+        }
         return Err(ControlError::Infeasible {
-            solver_status: format!("{:?}", solved.solution.status),
+            solver_status: gamma_status,
             wind_bound_n: wind,
             max_wind_bound_n: capacity,
         });
@@ -272,15 +306,11 @@ pub fn synthesize(p: &Problem) -> Result<GainSet, ControlError> {
     }
     let Some(b) = best else {
         return Err(if last_failure.is_empty() {
-            ControlError::Infeasible {
-                solver_status: trials
-                    .iter()
-                    .map(|t| t.gamma_status.clone())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                wind_bound_n: wind,
-                max_wind_bound_n: capacity,
-            }
+            infeasible_or_solver_failure(
+                trials.iter().map(|t| t.gamma_status.clone()).collect(),
+                wind,
+                capacity,
+            )
         } else {
             ControlError::VerificationFailed(last_failure)
         });
@@ -295,6 +325,44 @@ pub fn synthesize(p: &Problem) -> Result<GainSet, ControlError> {
         capacity,
         t0.elapsed().as_secs_f64(),
     ))
+}
+
+/// Clarabel statuses that say the solver gave up, not that the problem has no solution: a
+/// `NumericalError` or a `MaxIterations` proves nothing about the design.
+const SOLVER_GAVE_UP: [&str; 6] = [
+    "NumericalError",
+    "InsufficientProgress",
+    "MaxIterations",
+    "MaxTime",
+    "Unsolved",
+    "CallbackTerminated",
+];
+
+/// Whether a status (`{:?}` of Clarabel's, possibly with a note after it) is one where the solver gave up.
+pub fn solver_gave_up(status: &str) -> bool {
+    SOLVER_GAVE_UP.iter().any(|s| status.starts_with(s))
+}
+
+/// No verified design at `wind`: [`ControlError::Infeasible`] unless every gamma solve behind
+/// `statuses` merely gave up ([`solver_gave_up`]), which is a [`ControlError::Solver`] failure: nothing
+/// proved the design infeasible.
+fn infeasible_or_solver_failure(statuses: Vec<String>, wind: f64, capacity: f64) -> ControlError {
+    let solved: Vec<&String> = statuses
+        .iter()
+        .filter(|s| !s.starts_with("skipped"))
+        .collect();
+    if !solved.is_empty() && solved.iter().all(|s| solver_gave_up(s)) {
+        return ControlError::Solver(format!(
+            "the solver gave up ({}) at wind bound {wind:.3} N (largest verified capacity \
+             {capacity:.3} N); nothing proved the design infeasible",
+            statuses.join(", ")
+        ));
+    }
+    ControlError::Infeasible {
+        solver_status: statuses.join(", "),
+        wind_bound_n: wind,
+        max_wind_bound_n: capacity,
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -370,5 +438,39 @@ fn assemble(
             tau2: b.cert.tau_2,
             gamma,
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_solver_that_gave_up_is_not_an_infeasible_design() {
+        let e = infeasible_or_solver_failure(vec!["NumericalError".into()], 500.0, 300.0);
+        match &e {
+            ControlError::Solver(m) => {
+                assert!(
+                    m.contains("NumericalError") && m.contains("nothing proved"),
+                    "{m}"
+                )
+            }
+            other => panic!("{other:?}"),
+        }
+        let mixed = vec![
+            "skipped: capacity below the wind bound".into(),
+            "MaxIterations".into(),
+            "PrimalInfeasible".into(),
+        ];
+        assert!(matches!(
+            infeasible_or_solver_failure(mixed, 500.0, 300.0),
+            ControlError::Infeasible { .. }
+        ));
+        assert!(matches!(
+            infeasible_or_solver_failure(vec!["PrimalInfeasible".into()], 1.0, 0.5),
+            ControlError::Infeasible { .. }
+        ));
+        assert!(solver_gave_up("InsufficientProgress; certificate rejected"));
+        assert!(!solver_gave_up("AlmostPrimalInfeasible"));
     }
 }

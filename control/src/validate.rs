@@ -5,13 +5,24 @@ use crate::error::ControlError;
 use crate::params::Problem;
 use crate::weighting::mu;
 
+/// `x` for an error message: plain for ordinary magnitudes, scientific (`1e300`, `5e-324`) for very
+/// large or very small ones, which plain formatting writes with hundreds of digits.
+pub fn compact(x: f64) -> String {
+    let a = x.abs();
+    if x.is_finite() && a != 0.0 && !(1e-4..1e7).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 fn positive(field: &str, x: f64) -> Result<(), ControlError> {
     if x.is_finite() && x > 0.0 {
         Ok(())
     } else {
         Err(ControlError::invalid(
             field,
-            format!("must be finite and > 0 (got {x})"),
+            format!("must be finite and > 0 (got {})", compact(x)),
         ))
     }
 }
@@ -22,7 +33,7 @@ fn non_negative(field: &str, x: f64) -> Result<(), ControlError> {
     } else {
         Err(ControlError::invalid(
             field,
-            format!("must be finite and >= 0 (got {x})"),
+            format!("must be finite and >= 0 (got {})", compact(x)),
         ))
     }
 }
@@ -33,9 +44,109 @@ fn finite(field: &str, x: f64) -> Result<(), ControlError> {
     } else {
         Err(ControlError::invalid(
             field,
-            format!("must be finite (got {x})"),
+            format!("must be finite (got {})", compact(x)),
         ))
     }
+}
+
+/// Physically plausible ranges of the problem's parameters, `(field, min, max, unit)`, inclusive:
+/// generous (from a small car to a heavy truck, from a sluggish to a twitchy driver), meant to turn
+/// away values no vehicle has (a front axle 5e-324 m from the centre of gravity, a negative wind arm),
+/// not to judge a design. Checked after the domain checks by [`plausible`].
+pub const PLAUSIBLE_RANGES: &[(&str, f64, f64, &str)] = &[
+    ("vehicle.mass_kg", 200.0, 60_000.0, "kg"),
+    ("vehicle.front_axle_distance_m", 0.2, 10.0, "m"),
+    ("vehicle.rear_axle_distance_m", 0.2, 10.0, "m"),
+    ("vehicle.wind_arm_m", 0.0, 10.0, "m"),
+    ("vehicle.look_ahead_m", 0.5, 100.0, "m"),
+    ("vehicle.tire_contact_length_m", 0.01, 1.0, "m"),
+    ("vehicle.yaw_inertia_kg_m2", 50.0, 1e6, "kg m^2"),
+    ("vehicle.steering_inertia_kg_m2", 1e-3, 10.0, "kg m^2"),
+    ("vehicle.steering_ratio", 1.0, 100.0, ""),
+    (
+        "vehicle.steering_damping_nms_per_rad",
+        1e-2,
+        1e3,
+        "N m s/rad",
+    ),
+    (
+        "vehicle.front_cornering_stiffness_n_per_rad",
+        1e3,
+        2e6,
+        "N/rad",
+    ),
+    (
+        "vehicle.rear_cornering_stiffness_n_per_rad",
+        1e3,
+        2e6,
+        "N/rad",
+    ),
+    ("vehicle.drag_coefficient_x", 0.0, 5.0, ""),
+    ("vehicle.drag_coefficient_y", 0.0, 5.0, ""),
+    ("vehicle.time_to_tangent_s", 0.01, 10.0, "s"),
+    ("vehicle.preview_time_s", 0.01, 10.0, "s"),
+    ("driver.k_d1_nm_per_rad", 0.0, 1e4, "N m/rad"),
+    ("driver.k_d2_nm_per_rad", 0.0, 1e4, "N m/rad"),
+    ("driver.max_torque_nm", 0.1, 200.0, "N m"),
+    ("design.speed_min_mps", 0.1, 120.0, "m/s"),
+    ("design.speed_max_mps", 0.1, 120.0, "m/s"),
+    ("design.u_max_nm", 0.1, 200.0, "N m"),
+];
+
+/// The value of the [`PLAUSIBLE_RANGES`] field `field` in `p`.
+fn plausible_value(p: &Problem, field: &str) -> Option<f64> {
+    let (v, d, s) = (&p.vehicle, &p.driver, &p.design);
+    Some(match field {
+        "vehicle.mass_kg" => v.mass_kg,
+        "vehicle.front_axle_distance_m" => v.front_axle_distance_m,
+        "vehicle.rear_axle_distance_m" => v.rear_axle_distance_m,
+        "vehicle.wind_arm_m" => v.wind_arm_m,
+        "vehicle.look_ahead_m" => v.look_ahead_m,
+        "vehicle.tire_contact_length_m" => v.tire_contact_length_m,
+        "vehicle.yaw_inertia_kg_m2" => v.yaw_inertia_kg_m2,
+        "vehicle.steering_inertia_kg_m2" => v.steering_inertia_kg_m2,
+        "vehicle.steering_ratio" => v.steering_ratio,
+        "vehicle.steering_damping_nms_per_rad" => v.steering_damping_nms_per_rad,
+        "vehicle.front_cornering_stiffness_n_per_rad" => v.front_cornering_stiffness_n_per_rad,
+        "vehicle.rear_cornering_stiffness_n_per_rad" => v.rear_cornering_stiffness_n_per_rad,
+        "vehicle.drag_coefficient_x" => v.drag_coefficient_x,
+        "vehicle.drag_coefficient_y" => v.drag_coefficient_y,
+        "vehicle.time_to_tangent_s" => v.time_to_tangent_s,
+        "vehicle.preview_time_s" => v.preview_time_s,
+        "driver.k_d1_nm_per_rad" => d.k_d1_nm_per_rad,
+        "driver.k_d2_nm_per_rad" => d.k_d2_nm_per_rad,
+        "driver.max_torque_nm" => d.max_torque_nm,
+        "design.speed_min_mps" => s.speed_min_mps,
+        "design.speed_max_mps" => s.speed_max_mps,
+        "design.u_max_nm" => s.u_max_nm,
+        _ => return None,
+    })
+}
+
+/// Check the [`PLAUSIBLE_RANGES`] (the error names the field, the range and the value).
+pub fn plausible(p: &Problem) -> Result<(), ControlError> {
+    for &(field, lo, hi, unit) in PLAUSIBLE_RANGES {
+        let Some(x) = plausible_value(p, field) else {
+            continue;
+        };
+        if !(lo..=hi).contains(&x) {
+            let unit = if unit.is_empty() {
+                String::new()
+            } else {
+                format!(" {unit}")
+            };
+            return Err(ControlError::invalid(
+                field,
+                format!(
+                    "must be within [{}, {}]{unit}, the physically plausible range (got {})",
+                    compact(lo),
+                    compact(hi),
+                    compact(x)
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Largest number of `tau_1` candidates a request may carry (each costs two SDP solves).
@@ -145,6 +256,7 @@ pub fn validate(p: &Problem) -> Result<(), ControlError> {
     }
     finite("design.weighting.omega_3", w.omega_3)?;
     positive("design.weighting.mu_min", w.mu_min)?;
+    plausible(p)?;
     // The weighting must stay inside the premise range of mu over theta_d in [0, 1]. The bell (9) is
     // monotone on each side of omega_3, so its extremes over [0, 1] are at 0, 1 and omega_3 (clamped):
     // exact, not sampled.
@@ -168,6 +280,37 @@ pub fn validate(p: &Problem) -> Result<(), ControlError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn implausible_values_are_refused_with_compact_numbers() {
+        assert_eq!(plausible(&Problem::default()), Ok(()));
+        let mut p = Problem::default();
+        p.vehicle.front_axle_distance_m = 5e-324;
+        let e = validate(&p).unwrap_err().to_string();
+        assert!(
+            e.starts_with("vehicle.front_axle_distance_m must be within [0.2, 10] m")
+                && e.ends_with("(got 5e-324)"),
+            "{e}"
+        );
+        let mut p = Problem::default();
+        p.vehicle.wind_arm_m = -1.0;
+        let e = validate(&p).unwrap_err().to_string();
+        assert!(
+            e.starts_with("vehicle.wind_arm_m") && e.contains("(got -1)"),
+            "{e}"
+        );
+        let mut p = Problem::default();
+        p.vehicle.mass_kg = 1e300;
+        let e = validate(&p).unwrap_err().to_string();
+        assert!(e.ends_with("(got 1e300)"), "{e}");
+        // Every listed field has an accessor.
+        for (field, ..) in PLAUSIBLE_RANGES {
+            assert!(plausible_value(&p, field).is_some(), "{field}");
+        }
+        assert_eq!(compact(-1e-300), "-1e-300");
+        assert_eq!(compact(1500.0), "1500");
+        assert_eq!(compact(0.013), "0.013");
+    }
 
     #[test]
     fn defaults_are_valid_and_bad_fields_are_named() {

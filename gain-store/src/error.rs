@@ -47,6 +47,24 @@ pub enum StoreError {
         /// The raw key.
         key: Vec<u8>,
     },
+    /// The manifest (the list of acknowledged records beside the database) could not be read or
+    /// written.
+    #[error("gain store manifest {}: {source}", path.display())]
+    Manifest {
+        /// The manifest file.
+        path: PathBuf,
+        /// The underlying I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A strict open found records lost or damaged (see [`crate::StoreOptions::strict`]).
+    #[error("gain store {} failed its integrity check: {report}", path.display())]
+    Integrity {
+        /// The store directory.
+        path: PathBuf,
+        /// What the check found.
+        report: Box<crate::IntegrityReport>,
+    },
     /// A gain-set id could not be parsed.
     #[error("invalid gain-set id: {0}")]
     BadId(#[from] ParseIdError),

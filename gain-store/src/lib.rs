@@ -69,10 +69,30 @@
 //! until an operator, or the server after reporting it, calls
 //! [`GainStore::remove`] (or [`GainStore::remove_key`]), or a `put` of the
 //! same id replaces it. No input bytes make the crate panic.
+//!
+//! # Manifest and integrity check
+//!
+//! sled recovers a damaged log by dropping everything after the first bad entry, so records can
+//! vanish without any record checksum failing. Beside the database the store keeps a `manifest`
+//! file: one line per acknowledged put (id, record CRC-32, length) or removal, appended and fsynced
+//! in an order that makes a crash leave at worst an *unlisted* record, never a *missing* one.
+//! [`GainStore::open_with`] reads every record, verifies it, compares the database with the manifest
+//! and returns an [`IntegrityReport`] (records missing, records damaged, unreadable manifest lines).
+//! With [`StoreOptions::strict`] a report that is not clean is [`StoreError::Integrity`] and nothing
+//! is touched; otherwise the old manifest is kept as `manifest.damaged-<unix seconds>` and a new one
+//! lists what the database holds. A deleted manifest cannot be checked against
+//! ([`IntegrityReport::manifest_found`] is then false).
+//!
+//! # Bounds
+//!
+//! [`StoreLimits`] bound the records and bytes held; past them a put evicts the least recently used
+//! records (recency is that of this process's gets and puts; at open, key order). The
+//! [`StoreOptions::on_evict`] hook and [`GainStore::evictions`] count them.
 
 #![warn(missing_docs)]
 
 mod error;
+mod manifest;
 mod record;
 mod store;
 
@@ -80,4 +100,7 @@ mod store;
 pub use dsas_control::id::{GainSetId, ParseIdError, ID_DOMAIN_TAG, ID_HEX_LEN, ID_LEN};
 pub use error::{CorruptReason, StoreError};
 pub use record::{HEADER_LEN, RECORD_FORMAT_VERSION, RECORD_MAGIC};
-pub use store::{GainStore, ListEntry, PutOutcome, RecordInfo, RecordKey, DEFAULT_LOCK_WAIT};
+pub use store::{
+    EvictHook, GainStore, IntegrityReport, ListEntry, PutOutcome, RecordInfo, RecordKey,
+    StoreLimits, StoreOptions, DEFAULT_LOCK_WAIT,
+};

@@ -67,6 +67,13 @@ pub(crate) fn verify<'a>(key: &GainSetId, bytes: &'a [u8]) -> Result<&'a [u8], C
     Ok(payload)
 }
 
+/// The CRC-32 a record's header carries (0 for a record too short to have one).
+pub(crate) fn stored_crc(bytes: &[u8]) -> u32 {
+    bytes
+        .get(LEN_END..CRC_END)
+        .map_or(0, |b| u32::from_le_bytes(array(b)))
+}
+
 fn checksum(header_without_crc: &[u8], payload: &[u8]) -> u32 {
     let mut hasher = crc32fast::Hasher::new();
     hasher.update(header_without_crc);

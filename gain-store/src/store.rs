@@ -1,10 +1,16 @@
 //! The sled-backed store.
 
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
-use std::path::Path;
+use std::fs::File;
+use std::ops::Bound;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use crate::error::StoreError;
+use crate::manifest;
 use crate::record;
 use dsas_control::id::GainSetId;
 
@@ -19,6 +25,35 @@ pub const DEFAULT_LOCK_WAIT: Duration = Duration::from_secs(5);
 /// message (see `Config::try_lock` in sled's `config.rs`).
 fn is_lock_contention(e: &sled::Error) -> bool {
     matches!(e, sled::Error::Io(io) if io.to_string().starts_with("could not acquire lock"))
+}
+
+/// Creates `dir` if needed and opens the database in it, waiting up to `lock_wait` for its lock.
+fn open_db(dir: &Path, lock_wait: Duration) -> Result<(sled::Db, sled::Tree), StoreError> {
+    std::fs::create_dir_all(dir).map_err(|source| StoreError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let deadline = Instant::now() + lock_wait;
+    let mut pause = Duration::from_millis(2);
+    let db = loop {
+        match sled::Config::new().path(dir).open() {
+            Ok(db) => break db,
+            Err(e) if is_lock_contention(&e) => {
+                let now = Instant::now();
+                if now >= deadline {
+                    return Err(StoreError::Locked {
+                        path: dir.to_path_buf(),
+                        source: e,
+                    });
+                }
+                std::thread::sleep(pause.min(deadline - now));
+                pause = (pause * 2).min(Duration::from_millis(100));
+            }
+            Err(e) => return Err(e.into()),
+        }
+    };
+    let tree = db.open_tree(TREE_NAME)?;
+    Ok((db, tree))
 }
 
 /// What [`GainStore::put`] found under the id before writing.
@@ -65,7 +100,8 @@ impl RecordKey {
         }
     }
 
-    fn as_raw(&self) -> &[u8] {
+    /// The raw key bytes.
+    pub fn as_raw(&self) -> &[u8] {
         match self {
             RecordKey::Id(id) => id.as_bytes(),
             RecordKey::Foreign(raw) => raw,
@@ -102,6 +138,170 @@ pub struct ListEntry {
     pub status: Result<RecordInfo, StoreError>,
 }
 
+/// How large a store may grow. Past either bound [`GainStore::put`] evicts the least recently used
+/// records (gain sets are recomputable), never the one it has just written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StoreLimits {
+    /// Most records held.
+    pub max_records: usize,
+    /// Most record bytes (headers and payloads) held.
+    pub max_bytes: u64,
+}
+
+impl Default for StoreLimits {
+    /// No bound.
+    fn default() -> Self {
+        Self {
+            max_records: usize::MAX,
+            max_bytes: u64::MAX,
+        }
+    }
+}
+
+/// Called with the id of every record [`GainStore::put`] evicts.
+pub type EvictHook = Arc<dyn Fn(&GainSetId) + Send + Sync>;
+
+/// How [`GainStore::open_with`] opens a store.
+#[derive(Clone)]
+pub struct StoreOptions {
+    /// How long to wait for another holder of the database lock.
+    pub lock_wait: Duration,
+    /// Size bounds (LRU eviction past them).
+    pub limits: StoreLimits,
+    /// Refuse to open ([`StoreError::Integrity`]) when the integrity check finds anything, and leave
+    /// the directory as it is; otherwise open, report, and record the current content as the new
+    /// manifest (the old one is kept as `manifest.damaged-<unix seconds>`).
+    pub strict: bool,
+    /// Called for every eviction.
+    pub on_evict: Option<EvictHook>,
+}
+
+impl Default for StoreOptions {
+    fn default() -> Self {
+        Self {
+            lock_wait: DEFAULT_LOCK_WAIT,
+            limits: StoreLimits::default(),
+            strict: false,
+            on_evict: None,
+        }
+    }
+}
+
+impl fmt::Debug for StoreOptions {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("StoreOptions")
+            .field("lock_wait", &self.lock_wait)
+            .field("limits", &self.limits)
+            .field("strict", &self.strict)
+            .field("on_evict", &self.on_evict.as_ref().map(|_| "<hook>"))
+            .finish()
+    }
+}
+
+/// What the integrity check of [`GainStore::open_with`] found: the database compared with the
+/// manifest of acknowledged records, and every record verified.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct IntegrityReport {
+    /// Whether there was a manifest to compare with (a store written before manifests existed, or
+    /// one whose manifest was deleted, has none: only the record checksums are checked).
+    pub manifest_found: bool,
+    /// Records the manifest lists.
+    pub expected: usize,
+    /// Records the database holds.
+    pub found: usize,
+    /// Listed records the database no longer holds: lost.
+    pub missing: Vec<GainSetId>,
+    /// Records that fail verification, or that differ from the checksum the manifest lists.
+    pub damaged: Vec<GainSetId>,
+    /// Manifest lines that could not be read (a torn last line, the trace of a crash, excepted).
+    pub damaged_manifest_lines: usize,
+}
+
+impl IntegrityReport {
+    /// Whether nothing was lost or damaged.
+    pub fn is_clean(&self) -> bool {
+        self.missing.is_empty() && self.damaged.is_empty() && self.damaged_manifest_lines == 0
+    }
+}
+
+impl fmt::Display for IntegrityReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if !self.manifest_found {
+            write!(f, "no manifest; ")?;
+        }
+        write!(
+            f,
+            "manifest lists {} records, the database holds {}: {} missing, {} damaged, {} unreadable \
+             manifest lines",
+            self.expected,
+            self.found,
+            self.missing.len(),
+            self.damaged.len(),
+            self.damaged_manifest_lines
+        )
+    }
+}
+
+/// Recency of the records, for eviction.
+#[derive(Debug, Default)]
+struct Lru {
+    tick: u64,
+    /// id -> (last use, record bytes).
+    by_id: HashMap<GainSetId, (u64, u64)>,
+    by_tick: BTreeMap<u64, GainSetId>,
+    bytes: u64,
+}
+
+impl Lru {
+    fn touch(&mut self, id: &GainSetId) {
+        if let Some((t, _)) = self.by_id.get_mut(id) {
+            self.by_tick.remove(t);
+            self.tick += 1;
+            *t = self.tick;
+            self.by_tick.insert(self.tick, *id);
+        }
+    }
+
+    fn insert(&mut self, id: GainSetId, len: u64) {
+        self.remove(&id);
+        self.tick += 1;
+        self.by_id.insert(id, (self.tick, len));
+        self.by_tick.insert(self.tick, id);
+        self.bytes += len;
+    }
+
+    fn remove(&mut self, id: &GainSetId) {
+        if let Some((t, len)) = self.by_id.remove(id) {
+            self.by_tick.remove(&t);
+            self.bytes -= len;
+        }
+    }
+
+    fn over(&self, limits: &StoreLimits) -> bool {
+        self.by_id.len() > limits.max_records || self.bytes > limits.max_bytes
+    }
+
+    fn oldest_except(&self, keep: &GainSetId) -> Option<GainSetId> {
+        self.by_tick.values().find(|id| *id != keep).copied()
+    }
+}
+
+/// State shared by the clones of one open store.
+struct Shared {
+    dir: PathBuf,
+    limits: StoreLimits,
+    lru: Mutex<Lru>,
+    manifest: Mutex<File>,
+    on_evict: Option<EvictHook>,
+    evictions: AtomicU64,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // The guarded data stay consistent across a panic (single assignments), so a poisoned lock is
+    // still usable.
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// A content-addressed, versioned, checksummed gain-set cache on sled.
 ///
 /// Cloning is cheap and shares the open database. The database directory is
@@ -110,6 +310,7 @@ pub struct ListEntry {
 pub struct GainStore {
     db: sled::Db,
     tree: sled::Tree,
+    shared: Arc<Shared>,
 }
 
 impl fmt::Debug for GainStore {
@@ -132,43 +333,102 @@ impl GainStore {
         Self::open_with_lock_wait(dir, DEFAULT_LOCK_WAIT)
     }
 
+    /// Opens the store with `options` and checks it against its manifest (see the crate docs): every
+    /// record is read and verified once. Returns the store and what the check found; with
+    /// `options.strict`, a check that finds anything is [`StoreError::Integrity`] instead.
+    pub fn open_with(
+        dir: impl AsRef<Path>,
+        options: StoreOptions,
+    ) -> Result<(Self, IntegrityReport), StoreError> {
+        let dir = dir.as_ref();
+        let (db, tree) = open_db(dir, options.lock_wait)?;
+        let io = |source| StoreError::Manifest {
+            path: manifest::path(dir),
+            source,
+        };
+        let listed = manifest::read(dir).map_err(io)?;
+        let mut report = IntegrityReport {
+            manifest_found: listed.present,
+            expected: listed.records.len(),
+            damaged_manifest_lines: listed.damaged_lines,
+            ..Default::default()
+        };
+        let mut lru = Lru::default();
+        let mut held = BTreeMap::new();
+        for item in tree.iter() {
+            let (raw_key, bytes) = item?;
+            let Ok(id) = GainSetId::try_from(&raw_key[..]) else {
+                continue;
+            };
+            report.found += 1;
+            let e = manifest::Expected {
+                crc: record::stored_crc(&bytes),
+                len: bytes.len() as u64,
+            };
+            let verified = record::verify(&id, &bytes).is_ok();
+            let as_listed = listed.records.get(&id).is_none_or(|x| *x == e);
+            if verified && as_listed {
+                held.insert(id, e);
+            } else {
+                report.damaged.push(id);
+            }
+            lru.insert(id, e.len);
+        }
+        report.missing = listed
+            .records
+            .keys()
+            .filter(|id| !held.contains_key(*id) && !report.damaged.contains(*id))
+            .copied()
+            .collect();
+        if !report.is_clean() {
+            if options.strict {
+                return Err(StoreError::Integrity {
+                    path: dir.to_path_buf(),
+                    report: Box::new(report),
+                });
+            }
+            let secs = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs());
+            let kept = dir.join(format!("{}.damaged-{secs}", manifest::FILE_NAME));
+            if listed.present {
+                std::fs::copy(manifest::path(dir), kept).map_err(io)?;
+            }
+        }
+        let file = manifest::rewrite(dir, held.iter().map(|(id, e)| (id, *e))).map_err(io)?;
+        let store = GainStore {
+            db,
+            tree,
+            shared: Arc::new(Shared {
+                dir: dir.to_path_buf(),
+                limits: options.limits,
+                lru: Mutex::new(lru),
+                manifest: Mutex::new(file),
+                on_evict: options.on_evict,
+                evictions: AtomicU64::new(0),
+            }),
+        };
+        Ok((store, report))
+    }
+
     /// Like [`open`](Self::open), waiting at most `lock_wait` for another
     /// holder of the database lock (this process or another) to let go.
     pub fn open_with_lock_wait(
         dir: impl AsRef<Path>,
         lock_wait: Duration,
     ) -> Result<Self, StoreError> {
-        let dir = dir.as_ref();
-        std::fs::create_dir_all(dir).map_err(|source| StoreError::Io {
-            path: dir.to_path_buf(),
-            source,
-        })?;
-        let deadline = Instant::now() + lock_wait;
-        let mut pause = Duration::from_millis(2);
-        let db = loop {
-            match sled::Config::new().path(dir).open() {
-                Ok(db) => break db,
-                Err(e) if is_lock_contention(&e) => {
-                    let now = Instant::now();
-                    if now >= deadline {
-                        return Err(StoreError::Locked {
-                            path: dir.to_path_buf(),
-                            source: e,
-                        });
-                    }
-                    std::thread::sleep(pause.min(deadline - now));
-                    pause = (pause * 2).min(Duration::from_millis(100));
-                }
-                Err(e) => return Err(e.into()),
-            }
+        let options = StoreOptions {
+            lock_wait,
+            ..Default::default()
         };
-        let tree = db.open_tree(TREE_NAME)?;
-        Ok(GainStore { db, tree })
+        Self::open_with(dir, options).map(|(store, _)| store)
     }
 
     /// Stores `payload` as gain set `id` and flushes the database to stable
     /// storage before returning: once this returns `Ok`, the record survives a
-    /// crash of the process or the machine.
+    /// crash of the process or the machine, and the manifest lists it. Past the
+    /// store's [`StoreLimits`] the least recently used other records are then
+    /// evicted.
     ///
     /// Putting an id that is already stored with the same payload is a no-op
     /// ([`PutOutcome::Unchanged`]). A different payload, or a corrupt record,
@@ -183,14 +443,64 @@ impl GainStore {
                 _ => PutOutcome::Replaced,
             },
         };
+        let rec = record::encode(id, payload);
+        let expected = manifest::Expected {
+            crc: record::stored_crc(&rec),
+            len: rec.len() as u64,
+        };
         if outcome != PutOutcome::Unchanged {
-            self.tree
-                .insert(id.as_bytes(), record::encode(id, payload))?;
+            self.tree.insert(id.as_bytes(), rec)?;
         }
         // Flush in every case: an identical record may have been inserted by
         // a concurrent `put` that has not flushed yet.
         self.flush()?;
+        // Listed only once durable: a crash in between leaves an unlisted record, never a missing one.
+        if outcome != PutOutcome::Unchanged {
+            self.manifest_append(&manifest::put_line(id, expected))?;
+        }
+        lock(&self.shared.lru).insert(*id, expected.len);
+        self.evict_past_limits(id)?;
         Ok(outcome)
+    }
+
+    fn manifest_append(&self, line: &str) -> Result<(), StoreError> {
+        manifest::append(&mut lock(&self.shared.manifest), line).map_err(|source| {
+            StoreError::Manifest {
+                path: manifest::path(&self.shared.dir),
+                source,
+            }
+        })
+    }
+
+    /// Evicts least recently used records other than `keep` while the store is past its limits.
+    fn evict_past_limits(&self, keep: &GainSetId) -> Result<(), StoreError> {
+        loop {
+            let victim = {
+                let lru = lock(&self.shared.lru);
+                if !lru.over(&self.shared.limits) {
+                    return Ok(());
+                }
+                lru.oldest_except(keep)
+            };
+            let Some(victim) = victim else {
+                return Ok(());
+            };
+            self.remove(&victim)?;
+            self.shared.evictions.fetch_add(1, Ordering::Relaxed);
+            if let Some(hook) = &self.shared.on_evict {
+                hook(&victim);
+            }
+        }
+    }
+
+    /// Records evicted by this open store so far.
+    pub fn evictions(&self) -> u64 {
+        self.shared.evictions.load(Ordering::Relaxed)
+    }
+
+    /// Record bytes (headers and payloads) held, as tracked since the open.
+    pub fn bytes(&self) -> u64 {
+        lock(&self.shared.lru).bytes
     }
 
     /// The payload stored as gain set `id`, `Ok(None)` if there is none, or
@@ -199,9 +509,13 @@ impl GainStore {
     pub fn get(&self, id: &GainSetId) -> Result<Option<Vec<u8>>, StoreError> {
         match self.tree.get(id.as_bytes())? {
             None => Ok(None),
-            Some(bytes) => record::verify(id, &bytes)
-                .map(|payload| Some(payload.to_vec()))
-                .map_err(|reason| StoreError::Corrupt { id: *id, reason }),
+            Some(bytes) => {
+                let payload = record::verify(id, &bytes)
+                    .map(|payload| Some(payload.to_vec()))
+                    .map_err(|reason| StoreError::Corrupt { id: *id, reason })?;
+                lock(&self.shared.lru).touch(id);
+                Ok(payload)
+            }
         }
     }
 
@@ -231,8 +545,26 @@ impl GainStore {
     /// Corrupt and foreign records are reported as entries with their error,
     /// never skipped. Only a failure of the database itself is an `Err`.
     pub fn list(&self) -> Result<Vec<ListEntry>, StoreError> {
+        self.list_page(None, usize::MAX).map(|(entries, _)| entries)
+    }
+
+    /// Like [`list`](Self::list), at most `limit` records with keys after `after` (`None`: from the
+    /// first), and the key to pass as `after` for the next page (`None` on the last page).
+    pub fn list_page(
+        &self,
+        after: Option<&RecordKey>,
+        limit: usize,
+    ) -> Result<(Vec<ListEntry>, Option<RecordKey>), StoreError> {
         let mut entries = Vec::new();
-        for item in self.tree.iter() {
+        let start = match after {
+            Some(k) => Bound::Excluded(k.as_raw().to_vec()),
+            None => Bound::Unbounded,
+        };
+        let mut items = self.tree.range::<Vec<u8>, _>((start, Bound::Unbounded));
+        while entries.len() < limit {
+            let Some(item) = items.next() else {
+                return Ok((entries, None));
+            };
             let (raw_key, bytes) = item?;
             let key = RecordKey::from_raw(&raw_key);
             let status = match &key {
@@ -245,7 +577,11 @@ impl GainStore {
             };
             entries.push(ListEntry { key, status });
         }
-        Ok(entries)
+        let next = match items.next() {
+            Some(item) => item.map(|_| entries.last().map(|e| e.key.clone()))?,
+            None => None,
+        };
+        Ok((entries, next))
     }
 
     /// Removes the record stored as gain set `id`, valid or corrupt, and
@@ -261,8 +597,17 @@ impl GainStore {
     }
 
     fn remove_raw(&self, key: &[u8]) -> Result<bool, StoreError> {
+        let id = GainSetId::try_from(key).ok();
+        // Unlisted before the database changes: a crash in between leaves an unlisted record, never
+        // a missing one.
+        if let Some(id) = &id {
+            self.manifest_append(&manifest::remove_line(id))?;
+        }
         let existed = self.tree.remove(key)?.is_some();
         self.flush()?;
+        if let Some(id) = &id {
+            lock(&self.shared.lru).remove(id);
+        }
         Ok(existed)
     }
 
@@ -272,6 +617,11 @@ impl GainStore {
         // Tree and Db share one page cache; flushing the Db covers the tree.
         self.db.flush()?;
         Ok(())
+    }
+
+    /// The directory the store lives in.
+    pub fn dir(&self) -> &Path {
+        &self.shared.dir
     }
 
     /// The raw sled tree, for tests that damage records on purpose.

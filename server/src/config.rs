@@ -52,8 +52,38 @@ pub mod defaults {
     pub const MAX_MESSAGE_BYTES: usize = 4 * 1024 * 1024;
     /// `--shutdown-grace-secs`.
     pub const SHUTDOWN_GRACE_SECS: f64 = 10.0;
+    /// `--http2-keepalive-interval-secs`: a PING on every connection this often.
+    pub const HTTP2_KEEPALIVE_INTERVAL_SECS: f64 = 20.0;
+    /// `--http2-keepalive-timeout-secs`: a connection whose PING is unanswered this long is closed.
+    pub const HTTP2_KEEPALIVE_TIMEOUT_SECS: f64 = 10.0;
+    /// `--first-message-timeout-secs`: a Step stream without its first message this long ends.
+    pub const FIRST_MESSAGE_TIMEOUT_SECS: f64 = 10.0;
+    /// `--step-idle-timeout-secs`: a Step stream without a message this long ends (a 100 Hz client
+    /// sends one every 10 ms).
+    pub const STEP_IDLE_TIMEOUT_SECS: f64 = 30.0;
+    /// `--max-connections`.
+    pub const MAX_CONNECTIONS: usize = 2048;
+    /// `--max-store-records`.
+    pub const MAX_STORE_RECORDS: usize = 10_000;
+    /// `--max-store-bytes` (about 4.4 kB a gain set: 10 000 of them are 44 MB).
+    pub const MAX_STORE_BYTES: u64 = 256 * 1024 * 1024;
     /// `--fault-ramp-rate`, N m/s (the safety stage's default).
     pub const FAULT_RAMP_RATE: f64 = dsas_control::safety::DEFAULT_RAMP_RATE;
+}
+
+/// `--log-format`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum LogFormat {
+    /// Human-readable lines (colour only on a terminal).
+    #[default]
+    Text,
+    /// One JSON object per line (for containers and log collectors).
+    Json,
+}
+
+/// Seconds from a flag to a [`Duration`]; 0 (or less) is `None`: off.
+fn secs(x: f64) -> Option<Duration> {
+    (x > 0.0).then(|| Duration::try_from_secs_f64(x).unwrap_or(Duration::MAX))
 }
 
 /// A finite number > 0 (`--fault-ramp-rate`).
@@ -108,9 +138,58 @@ pub struct Config {
     #[arg(long, env = "DSAS_TLS_KEY", requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
 
-    /// Require `authorization: Bearer TOKEN` on every RPC but grpc.health.v1.
-    #[arg(long, env = "DSAS_AUTH_TOKEN", hide_env_values = true)]
+    /// Require `authorization: Bearer TOKEN` on every RPC but grpc.health.v1. Visible to every user
+    /// in the process list: prefer --auth-token-file.
+    #[arg(
+        long,
+        env = "DSAS_AUTH_TOKEN",
+        hide_env_values = true,
+        conflicts_with = "auth_token_file"
+    )]
     pub auth_token: Option<String>,
+
+    /// A file holding the bearer token (its first line; surrounding whitespace ignored).
+    #[arg(long, env = "DSAS_AUTH_TOKEN_FILE")]
+    pub auth_token_file: Option<PathBuf>,
+
+    /// HTTP/2 PING interval on every connection, seconds (0 = no keepalive).
+    #[arg(long, env = "DSAS_HTTP2_KEEPALIVE_INTERVAL_SECS", default_value_t = defaults::HTTP2_KEEPALIVE_INTERVAL_SECS)]
+    pub http2_keepalive_interval_secs: f64,
+
+    /// Close a connection whose keepalive PING is not answered within this many seconds.
+    #[arg(long, env = "DSAS_HTTP2_KEEPALIVE_TIMEOUT_SECS", default_value_t = defaults::HTTP2_KEEPALIVE_TIMEOUT_SECS)]
+    pub http2_keepalive_timeout_secs: f64,
+
+    /// A Step stream whose first message has not arrived after this many seconds ends with
+    /// DEADLINE_EXCEEDED and frees its slot (0 = wait forever).
+    #[arg(long, env = "DSAS_FIRST_MESSAGE_TIMEOUT_SECS", default_value_t = defaults::FIRST_MESSAGE_TIMEOUT_SECS)]
+    pub first_message_timeout_secs: f64,
+
+    /// A Step stream with no message for this many seconds ends with DEADLINE_EXCEEDED and frees its
+    /// slot (0 = never).
+    #[arg(long, env = "DSAS_STEP_IDLE_TIMEOUT_SECS", default_value_t = defaults::STEP_IDLE_TIMEOUT_SECS)]
+    pub step_idle_timeout_secs: f64,
+
+    /// TCP connections held at once; further ones wait in the listen backlog until one closes.
+    #[arg(long, env = "DSAS_MAX_CONNECTIONS", default_value_t = defaults::MAX_CONNECTIONS)]
+    pub max_connections: usize,
+
+    /// Most gain-set records in the store; past it the least recently used are evicted.
+    #[arg(long, env = "DSAS_MAX_STORE_RECORDS", default_value_t = defaults::MAX_STORE_RECORDS)]
+    pub max_store_records: usize,
+
+    /// Most record bytes in the store; past it the least recently used are evicted.
+    #[arg(long, env = "DSAS_MAX_STORE_BYTES", default_value_t = defaults::MAX_STORE_BYTES)]
+    pub max_store_bytes: u64,
+
+    /// Refuse to start when the store's integrity check finds lost or damaged records (default:
+    /// start, log the loss, report it in the metrics and in health).
+    #[arg(long, env = "DSAS_STRICT_STORE")]
+    pub strict_store: bool,
+
+    /// Log format on stderr.
+    #[arg(long, env = "DSAS_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
 
     /// On SIGTERM/SIGINT, how long in-flight RPCs may take to finish before the server exits anyway.
     #[arg(long, env = "DSAS_SHUTDOWN_GRACE_SECS", default_value_t = defaults::SHUTDOWN_GRACE_SECS)]
@@ -137,8 +216,18 @@ impl Default for Config {
             tls_cert: None,
             tls_key: None,
             auth_token: None,
+            auth_token_file: None,
             shutdown_grace_secs: defaults::SHUTDOWN_GRACE_SECS,
             fault_ramp_rate: defaults::FAULT_RAMP_RATE,
+            http2_keepalive_interval_secs: defaults::HTTP2_KEEPALIVE_INTERVAL_SECS,
+            http2_keepalive_timeout_secs: defaults::HTTP2_KEEPALIVE_TIMEOUT_SECS,
+            first_message_timeout_secs: defaults::FIRST_MESSAGE_TIMEOUT_SECS,
+            step_idle_timeout_secs: defaults::STEP_IDLE_TIMEOUT_SECS,
+            max_connections: defaults::MAX_CONNECTIONS,
+            max_store_records: defaults::MAX_STORE_RECORDS,
+            max_store_bytes: defaults::MAX_STORE_BYTES,
+            strict_store: false,
+            log_format: LogFormat::Text,
         }
     }
 }
@@ -160,6 +249,46 @@ impl Config {
 
     pub fn shutdown_grace(&self) -> Duration {
         Duration::try_from_secs_f64(self.shutdown_grace_secs.max(0.0)).unwrap_or(Duration::MAX)
+    }
+
+    /// `--http2-keepalive-interval-secs`, `None` when off.
+    pub fn http2_keepalive_interval(&self) -> Option<Duration> {
+        secs(self.http2_keepalive_interval_secs)
+    }
+
+    /// `--http2-keepalive-timeout-secs` (at least 1 ms).
+    pub fn http2_keepalive_timeout(&self) -> Duration {
+        secs(self.http2_keepalive_timeout_secs).unwrap_or(Duration::from_millis(1))
+    }
+
+    /// `--first-message-timeout-secs`, `None` when off.
+    pub fn first_message_timeout(&self) -> Option<Duration> {
+        secs(self.first_message_timeout_secs)
+    }
+
+    /// `--step-idle-timeout-secs`, `None` when off.
+    pub fn step_idle_timeout(&self) -> Option<Duration> {
+        secs(self.step_idle_timeout_secs)
+    }
+
+    /// The bearer token: `--auth-token`, or the first line of `--auth-token-file`.
+    pub fn auth_token(&self) -> Result<Option<String>, String> {
+        if let Some(t) = &self.auth_token {
+            return Ok(Some(t.clone()));
+        }
+        let Some(path) = &self.auth_token_file else {
+            return Ok(None);
+        };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("--auth-token-file {}: {e}", path.display()))?;
+        let token = text.lines().next().unwrap_or("").trim();
+        if token.is_empty() {
+            return Err(format!(
+                "--auth-token-file {}: the first line is empty (it must hold the token)",
+                path.display()
+            ));
+        }
+        Ok(Some(token.to_string()))
     }
 }
 
@@ -189,7 +318,26 @@ impl fmt::Debug for Config {
                     }
                 ),
             )
+            .field("auth_token_file", &self.auth_token_file)
             .field("shutdown_grace_secs", &self.shutdown_grace_secs)
+            .field(
+                "http2_keepalive_interval_secs",
+                &self.http2_keepalive_interval_secs,
+            )
+            .field(
+                "http2_keepalive_timeout_secs",
+                &self.http2_keepalive_timeout_secs,
+            )
+            .field(
+                "first_message_timeout_secs",
+                &self.first_message_timeout_secs,
+            )
+            .field("step_idle_timeout_secs", &self.step_idle_timeout_secs)
+            .field("max_connections", &self.max_connections)
+            .field("max_store_records", &self.max_store_records)
+            .field("max_store_bytes", &self.max_store_bytes)
+            .field("strict_store", &self.strict_store)
+            .field("log_format", &self.log_format)
             .finish()
     }
 }
@@ -256,6 +404,59 @@ mod tests {
         assert_eq!(c.max_concurrent_syntheses(), 3);
         let dbg = format!("{c:?}");
         assert!(!dbg.contains("secret") && dbg.contains("<set>"), "{dbg}");
+        assert_eq!(c.auth_token().unwrap().as_deref(), Some("secret"));
+    }
+
+    #[test]
+    fn hardening_flags_parse_and_zero_turns_a_timeout_off() {
+        let cli = Cli::try_parse_from([
+            "dsas-server",
+            "--first-message-timeout-secs",
+            "0",
+            "--step-idle-timeout-secs",
+            "2.5",
+            "--max-connections",
+            "7",
+            "--log-format",
+            "json",
+            "--strict-store",
+        ])
+        .unwrap();
+        let c = cli.config;
+        assert_eq!(c.first_message_timeout(), None);
+        assert_eq!(c.step_idle_timeout(), Some(Duration::from_millis(2500)));
+        assert_eq!(c.max_connections, 7);
+        assert_eq!(c.log_format, LogFormat::Json);
+        assert!(c.strict_store);
+        assert_eq!(
+            Config::default().http2_keepalive_interval(),
+            Some(Duration::from_secs(20))
+        );
+    }
+
+    #[test]
+    fn auth_token_file_is_read_and_conflicts_with_auth_token() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("token");
+        std::fs::write(&f, "  s3cret \nignored\n").unwrap();
+        let c = Config {
+            auth_token_file: Some(f.clone()),
+            ..Config::default()
+        };
+        assert_eq!(c.auth_token().unwrap().as_deref(), Some("s3cret"));
+        std::fs::write(&f, "\n").unwrap();
+        assert!(c.auth_token().unwrap_err().contains("first line is empty"));
+        let missing = Config {
+            auth_token_file: Some(dir.path().join("nope")),
+            ..Config::default()
+        };
+        let e = missing.auth_token().unwrap_err();
+        assert!(e.contains("--auth-token-file") && e.contains("nope"), "{e}");
+        let f = f.to_str().unwrap();
+        assert!(
+            Cli::try_parse_from(["dsas-server", "--auth-token", "x", "--auth-token-file", f])
+                .is_err()
+        );
     }
 
     #[test]

@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;
 
-use dsas_control::retarget::{theorem_problem, with_activity};
+use dsas_control::retarget::{theorem_problem, with_law_parameters};
 use dsas_control::validate::validate;
 use dsas_control::{GainSet, PdcLaw, Problem};
 use dsas_gain_store::{GainSetId, GainStore, RecordKey};
@@ -28,6 +28,14 @@ pub enum StoreState {
 /// What a synthesis flight hands to every waiter.
 type FlightResult = Result<(Arc<pb::GainSet>, bool), ServiceError>;
 
+/// One synthesis in flight; its waiters are the receivers subscribed to it.
+type Flight = Arc<watch::Sender<Option<FlightResult>>>;
+
+/// `ListGainSets` page size when the request gives none, and the largest one served.
+pub const DEFAULT_PAGE_SIZE: usize = 100;
+/// See [`DEFAULT_PAGE_SIZE`].
+pub const MAX_PAGE_SIZE: usize = 1000;
+
 /// A gain set resolved for a Step stream.
 #[derive(Debug)]
 pub struct ResolvedLaw {
@@ -38,7 +46,7 @@ pub struct ResolvedLaw {
 /// The shared state behind every RPC.
 pub struct Core {
     store: watch::Receiver<StoreState>,
-    flights: Mutex<HashMap<GainSetId, watch::Receiver<Option<FlightResult>>>>,
+    flights: Mutex<HashMap<GainSetId, Flight>>,
     synth_slots: Arc<Semaphore>,
     max_pending: usize,
     /// Gain sets read from the store (checksummed and decoded), by id. A gain set never changes under
@@ -63,16 +71,21 @@ impl std::fmt::Debug for Core {
 /// the store.
 pub const HOT_CAPACITY: usize = 1024;
 
-/// Removes a flight from the map when its task ends, however it ends.
+/// Removes a flight from the map when its task ends, however it ends (if it is still the one there).
 struct FlightGuard {
     core: Arc<Core>,
     id: GainSetId,
+    flight: Flight,
 }
 
 impl Drop for FlightGuard {
     fn drop(&mut self) {
         if let Ok(mut m) = self.core.flights.lock() {
-            m.remove(&self.id);
+            if m.get(&self.id)
+                .is_some_and(|f| Arc::ptr_eq(f, &self.flight))
+            {
+                m.remove(&self.id);
+            }
         }
     }
 }
@@ -187,18 +200,39 @@ impl Core {
         })
     }
 
-    /// `ListGainSets`.
-    pub async fn list(&self) -> Result<pb::ListGainSetsResponse, ServiceError> {
+    /// `ListGainSets`: one page, in key order; the token is the hex of the page's last key.
+    pub async fn list(
+        &self,
+        req: &pb::ListGainSetsRequest,
+    ) -> Result<pb::ListGainSetsResponse, ServiceError> {
+        let limit = match req.page_size as usize {
+            0 => DEFAULT_PAGE_SIZE,
+            n => n.min(MAX_PAGE_SIZE),
+        };
+        let after = match req.page_token.as_str() {
+            "" => None,
+            t => Some(match hex::decode(t) {
+                Ok(raw) => match GainSetId::try_from(&raw[..]) {
+                    Ok(id) => RecordKey::Id(id),
+                    Err(_) => RecordKey::Foreign(raw),
+                },
+                Err(e) => {
+                    return Err(ServiceError::bad_request(
+                        "page_token",
+                        format!("not a token from next_page_token ({e})"),
+                    ))
+                }
+            }),
+        };
         let store = self.store().await?;
         Self::blocking(move || {
             let mut out = pb::ListGainSetsResponse::default();
-            for entry in store.list()? {
+            let (entries, next) = store.list_page(after.as_ref(), limit)?;
+            out.next_page_token = next.map_or_else(String::new, |k| hex::encode(k.as_raw()));
+            for entry in entries {
                 let key = entry.key.to_string();
                 let fault = |reason: String| pb::StoreFault {
-                    key: match &entry.key {
-                        RecordKey::Id(id) => id.to_hex(),
-                        RecordKey::Foreign(raw) => hex::encode(raw),
-                    },
+                    key: hex::encode(entry.key.as_raw()),
                     reason,
                 };
                 let (id, info) = match (&entry.key, &entry.status) {
@@ -253,7 +287,7 @@ impl Core {
     }
 
     /// The gain set of `problem` (id `id`) from `base`, the stored solution of its Theorem 1 problem
-    /// (`dsas_control::retarget`: they differ only in the law's activity parameters); stored under `id`.
+    /// (`dsas_control::retarget`: they differ only in law-only parameters); stored under `id`.
     async fn store_variant(
         &self,
         base: &pb::GainSet,
@@ -264,13 +298,13 @@ impl Core {
             id: base.id.clone(),
             reason: e.to_string(),
         })?;
-        let mut g = with_activity(&g0, &problem.driver)?;
+        let mut g = with_law_parameters(&g0, problem)?;
         g.id = id.to_hex();
         let g = pb::GainSet::from(&g);
         let store = self.store().await?;
         let bytes = g.encode_to_vec();
         Self::blocking(move || Ok(store.put(&id, &bytes)?)).await?;
-        info!(gain_set_id = %id, from = %base.id, "gain set derived from its Theorem 1 twin (activity parameters only)");
+        info!(gain_set_id = %id, from = %base.id, "gain set derived from its Theorem 1 twin (law-only parameters)");
         let g = Arc::new(g);
         self.hot_put(id, g.clone());
         Ok(g)
@@ -280,8 +314,9 @@ impl Core {
     /// of this problem. Returns the gain set and whether it was cached (no synthesis ran for it).
     ///
     /// The flight is keyed by the Theorem 1 problem ([`theorem_problem`]): problems that differ only in
-    /// the law's activity parameters (`T_d,max`, `sigma_1..3` of (11)) share one synthesis, and each
-    /// gets its own gain set (its own id) derived from that solution.
+    /// law-only parameters (the activity normalisation `T_d,max`, `sigma_1..3` of (11), the weighting
+    /// (9), the drag coefficients) share one synthesis, and each gets its own gain set (its own id, as
+    /// the Step law uses its own activity and weighting) derived from that solution without a solve.
     pub async fn synthesize(
         self: &Arc<Self>,
         req: &pb::SynthesizeRequest,
@@ -311,6 +346,11 @@ impl Core {
     }
 
     /// Join or start the one synthesis of `problem` (id `id`).
+    ///
+    /// Callers that leave (their RPC is cancelled) stop counting towards `--max-pending-syntheses` at
+    /// once: only flights with a waiter count. A flight left without waiters is cancelled if it has
+    /// not yet started to solve; one that is solving finishes and is stored (the solve cannot be
+    /// interrupted, and the next request for it is then a hit).
     async fn flight(
         self: &Arc<Self>,
         id: GainSetId,
@@ -321,30 +361,34 @@ impl Core {
                 .flights
                 .lock()
                 .map_err(|_| ServiceError::Internal("flight table poisoned".into()))?;
-            if let Some(rx) = flights.get(&id) {
+            if let Some(f) = flights.get(&id) {
                 info!(gain_set_id = %id, "joining the synthesis in flight");
-                rx.clone()
+                f.subscribe()
             } else {
-                if flights.len() >= self.max_pending {
+                let waited_for = flights.values().filter(|f| f.receiver_count() > 0).count();
+                if waited_for >= self.max_pending {
                     return Err(ServiceError::Exhausted(format!(
-                        "{} distinct syntheses are pending (limit --max-pending-syntheses = {}); retry later",
-                        flights.len(),
+                        "{waited_for} distinct syntheses are pending (limit --max-pending-syntheses = {}); retry later",
                         self.max_pending
                     )));
                 }
                 let (tx, rx) = watch::channel(None);
-                flights.insert(id, rx.clone());
+                let flight: Flight = Arc::new(tx);
+                flights.insert(id, flight.clone());
                 let guard = FlightGuard {
                     core: self.clone(),
                     id,
+                    flight: flight.clone(),
                 };
                 let core = self.clone();
                 tokio::spawn(async move {
-                    let result = core.run_flight(id, problem).await;
+                    let result = core.run_flight(id, problem, &flight).await;
                     // Leave the table first: a request that arrives now finds the store (or, after a
                     // failure, starts afresh: failures are never cached).
                     drop(guard);
-                    let _ = tx.send(Some(result));
+                    if let Some(result) = result {
+                        let _ = flight.send(Some(result));
+                    }
                 });
                 rx
             }
@@ -356,14 +400,56 @@ impl Core {
         r.clone().expect("waited for Some")
     }
 
-    /// One synthesis: wait for a slot, re-check the store, solve on the blocking pool, store.
-    async fn run_flight(self: &Arc<Self>, id: GainSetId, problem: Problem) -> FlightResult {
-        let _permit = self
-            .synth_slots
-            .clone()
-            .acquire_owned()
-            .await
-            .map_err(|_| ServiceError::Unavailable("server is shutting down".into()))?;
+    /// A solver slot for the flight of `id`, or `None` once every waiter has left before one was free
+    /// (the flight is then taken out of the table, so nobody can join it any more).
+    async fn slot_while_waited_for(
+        &self,
+        id: GainSetId,
+        flight: &Flight,
+    ) -> Option<Result<tokio::sync::OwnedSemaphorePermit, ServiceError>> {
+        let acquire = self.synth_slots.clone().acquire_owned();
+        tokio::pin!(acquire);
+        loop {
+            tokio::select! {
+                biased;
+                p = &mut acquire => {
+                    return Some(p.map_err(|_| ServiceError::Unavailable("server is shutting down".into())));
+                }
+                _ = flight.closed() => {
+                    let Ok(mut flights) = self.flights.lock() else {
+                        return Some(Err(ServiceError::Internal("flight table poisoned".into())));
+                    };
+                    // A caller may have joined since: go on waiting for it.
+                    if flight.receiver_count() == 0 {
+                        if flights.get(&id).is_some_and(|f| Arc::ptr_eq(f, flight)) {
+                            flights.remove(&id);
+                        }
+                        self.metrics.syntheses_cancelled.inc();
+                        info!(gain_set_id = %id, "synthesis cancelled before it started: every caller left");
+                        return None;
+                    }
+                }
+            }
+        }
+    }
+
+    /// One synthesis: wait for a slot, re-check the store, solve on the blocking pool, store. `None`:
+    /// cancelled before it started (nobody waits for it).
+    async fn run_flight(
+        self: &Arc<Self>,
+        id: GainSetId,
+        problem: Problem,
+        flight: &Flight,
+    ) -> Option<FlightResult> {
+        let _permit = match self.slot_while_waited_for(id, flight).await? {
+            Ok(p) => p,
+            Err(e) => return Some(Err(e)),
+        };
+        Some(self.solve_and_store(id, problem).await)
+    }
+
+    /// The solve of [`Core::run_flight`], once it holds a slot.
+    async fn solve_and_store(self: &Arc<Self>, id: GainSetId, problem: Problem) -> FlightResult {
         let store = self.store().await?;
         let metrics = self.metrics.clone();
         let result = Self::blocking(move || {

@@ -32,6 +32,9 @@ pub enum ServiceError {
     /// The gain store is not open (yet), or the server is shutting down.
     #[error("{0}")]
     Unavailable(String),
+    /// A client took too long (a Step stream's first message, or its next one).
+    #[error("{0}")]
+    Deadline(String),
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -69,15 +72,20 @@ impl ServiceError {
                 ControlError::Infeasible { .. } | ControlError::VerificationFailed(_) => {
                     Code::FailedPrecondition
                 }
+                // The solver failed (NumericalError, MaxIterations, ...): nothing was proved about
+                // the design, so not FAILED_PRECONDITION; the solve is deterministic, so a retry of
+                // the same request would fail again: not UNAVAILABLE either.
                 ControlError::Solver(_) => Code::Internal,
             },
             ServiceError::Store(s) => match s.as_ref() {
                 StoreError::Corrupt { .. } => Code::DataLoss,
                 StoreError::BadId(_) => Code::InvalidArgument,
                 StoreError::Locked { .. } => Code::Unavailable,
-                StoreError::Io { .. } | StoreError::Sled(_) | StoreError::ForeignKey { .. } => {
-                    Code::Internal
-                }
+                StoreError::Io { .. }
+                | StoreError::Sled(_)
+                | StoreError::ForeignKey { .. }
+                | StoreError::Manifest { .. } => Code::Internal,
+                StoreError::Integrity { .. } => Code::DataLoss,
             },
             ServiceError::Undecodable { .. } => Code::DataLoss,
             ServiceError::BadRequest { .. } => Code::InvalidArgument,
@@ -85,8 +93,25 @@ impl ServiceError {
             ServiceError::Exhausted(_) => Code::ResourceExhausted,
             ServiceError::Unauthenticated(_) => Code::Unauthenticated,
             ServiceError::Unavailable(_) => Code::Unavailable,
+            ServiceError::Deadline(_) => Code::DeadlineExceeded,
             ServiceError::Internal(_) => Code::Internal,
         }
+    }
+}
+
+/// Whether `message` is the one tonic gives a request message over `--max-message-bytes`.
+pub fn is_oversized_message(message: &str) -> bool {
+    message.starts_with("Error, decoded message length too large")
+}
+
+/// A status tonic built while reading a request, with the code this service documents: an oversized
+/// message is `RESOURCE_EXHAUSTED` (gRPC's code for it; tonic says `OUT_OF_RANGE`), anything else
+/// unchanged. Unary calls get the same rewrite in [`crate::transport::OversizeIsExhausted`].
+pub fn inbound_status(status: Status) -> Status {
+    if status.code() == Code::OutOfRange && is_oversized_message(status.message()) {
+        Status::new(Code::ResourceExhausted, status.message())
+    } else {
+        status
     }
 }
 
@@ -154,6 +179,24 @@ mod tests {
 
         let s: Status = ServiceError::from(ControlError::Solver("boom".into())).into();
         assert_eq!(s.code(), Code::Internal);
+    }
+
+    #[test]
+    fn oversized_inbound_messages_are_resource_exhausted_and_deadlines_deadline_exceeded() {
+        let s = Status::out_of_range(
+            "Error, decoded message length too large: found 5000000 bytes, the limit is: 4194304 bytes",
+        );
+        let r = inbound_status(s);
+        assert_eq!(r.code(), Code::ResourceExhausted);
+        assert!(r.message().contains("5000000"));
+        assert_eq!(
+            inbound_status(Status::out_of_range("other")).code(),
+            Code::OutOfRange
+        );
+        assert_eq!(
+            Status::from(ServiceError::Deadline("late".into())).code(),
+            Code::DeadlineExceeded
+        );
     }
 
     #[test]

@@ -33,22 +33,22 @@ pub mod metrics;
 pub mod process;
 pub mod service;
 pub mod step;
+pub mod transport;
 
 use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 
-use dsas_gain_store::GainStore;
+use dsas_gain_store::{GainStore, IntegrityReport, StoreLimits, StoreOptions};
 use dsas_proto::v1::shared_control_server::SharedControlServer;
 use tokio::net::TcpListener;
 use tokio::sync::{oneshot, watch};
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::server::TcpIncoming;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic_health::ServingStatus;
 use tracing::{error, info, info_span, warn};
 
-pub use crate::config::{Cli, Command, Config, HealthcheckArgs, MetricsListen};
+pub use crate::config::{Cli, Command, Config, HealthcheckArgs, LogFormat, MetricsListen};
 pub use crate::error::ServiceError;
 pub use crate::process::{find_binary, Announcement, LISTENING_PREFIX};
 
@@ -56,6 +56,8 @@ use crate::auth::BearerAuth;
 use crate::core::{Core, StoreState};
 use crate::metrics::Metrics;
 use crate::service::SharedControlService;
+use crate::step::StepTimeouts;
+use crate::transport::{limited_incoming, OversizeIsExhausted};
 
 /// Why the server could not start or stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -68,6 +70,9 @@ pub enum ServerError {
     Reflection(#[from] tonic_reflection::server::Error),
     #[error("TLS: {0}")]
     Tls(String),
+    /// A flag's value cannot be used (a token file that cannot be read, ...).
+    #[error("configuration: {0}")]
+    Config(String),
     #[error("gain store: {0}")]
     Store(String),
     /// The `dsas-server` executable was not found ([`process::find_binary`]).
@@ -81,6 +86,63 @@ pub enum ServerError {
 /// The health-reported name of the main service.
 const SERVICE_NAME: &str = dsas_proto::SHARED_CONTROL_SERVICE;
 
+/// The health entry of the gain store's integrity check: SERVING when the store opened clean,
+/// NOT_SERVING when records were lost or damaged (the server itself still serves what is intact).
+pub const STORE_INTEGRITY_HEALTH: &str = "dsas.v1.GainStore/integrity";
+
+/// The error and its sources, `: `-separated (tonic's transport errors say only "transport error"
+/// and keep the reason in their sources).
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        out.push_str(": ");
+        out.push_str(&s.to_string());
+        source = s.source();
+    }
+    out
+}
+
+/// Log, count and report (health) what the store's integrity check found.
+async fn report_integrity(
+    report: &IntegrityReport,
+    metrics: &Metrics,
+    health: &tonic_health::server::HealthReporter,
+) {
+    metrics
+        .store_records_missing
+        .set(report.missing.len() as i64);
+    metrics
+        .store_records_damaged
+        .set(report.damaged.len() as i64);
+    if report.is_clean() {
+        if !report.manifest_found && report.found > 0 {
+            warn!(records = report.found, "gain store has no manifest: records checked by their checksums only (a manifest is written now)");
+        }
+        health
+            .set_service_status(STORE_INTEGRITY_HEALTH, ServingStatus::Serving)
+            .await;
+        return;
+    }
+    let list = |ids: &[dsas_gain_store::GainSetId]| {
+        let mut s: Vec<String> = ids.iter().take(20).map(|i| i.to_hex()).collect();
+        if ids.len() > 20 {
+            s.push(format!("... {} more", ids.len() - 20));
+        }
+        s.join(", ")
+    };
+    error!(
+        report = %report,
+        missing = %list(&report.missing),
+        damaged = %list(&report.damaged),
+        "GAIN STORE INTEGRITY CHECK FAILED: records were lost or damaged while the server was stopped; \
+         they are not served and will be synthesised again on request (use --strict-store to refuse \
+         to start instead)"
+    );
+    health
+        .set_service_status(STORE_INTEGRITY_HEALTH, ServingStatus::NotServing)
+        .await;
+}
 async fn set_health(h: &tonic_health::server::HealthReporter, status: ServingStatus) {
     h.set_service_status("", status).await;
     h.set_service_status(SERVICE_NAME, status).await;
@@ -105,6 +167,18 @@ pub async fn serve_with(
     listener: TcpListener,
     metrics_listener: Option<TcpListener>,
     shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    serve_announced(config, listener, metrics_listener, shutdown, || Ok(())).await
+}
+
+/// Like [`serve_with`]; `announce` runs once the configuration (TLS, the token) has loaded, right
+/// before the first connection is accepted.
+async fn serve_announced(
+    config: Config,
+    listener: TcpListener,
+    metrics_listener: Option<TcpListener>,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    announce: impl FnOnce() -> std::io::Result<()>,
 ) -> Result<(), ServerError> {
     let grpc_addr = listener.local_addr()?;
     let metrics_addr = metrics_listener
@@ -139,11 +213,17 @@ pub async fn serve_with(
     let reflection_v1 = reflection().build_v1()?;
     let reflection_v1alpha = reflection().build_v1alpha()?;
 
-    let auth = BearerAuth::new(config.auth_token.as_deref());
+    let token = config.auth_token().map_err(ServerError::Config)?;
+    let auth = BearerAuth::new(token.as_deref());
+    let timeouts = StepTimeouts {
+        first_message: config.first_message_timeout(),
+        idle: config.step_idle_timeout(),
+    };
     let control = SharedControlServer::new(SharedControlService::new(
         core.clone(),
         config.max_step_streams,
         config.fault_ramp_rate,
+        timeouts,
         drain_rx.clone(),
     ))
     .max_decoding_message_size(config.max_message_bytes)
@@ -151,23 +231,41 @@ pub async fn serve_with(
 
     let mut builder = Server::builder()
         .max_concurrent_streams(config.max_concurrent_streams)
+        .http2_keepalive_interval(config.http2_keepalive_interval())
+        .http2_keepalive_timeout(Some(config.http2_keepalive_timeout()))
         .trace_fn(|req| info_span!("rpc", method = %req.uri().path()));
     if let (Some(cert), Some(key)) = (&config.tls_cert, &config.tls_key) {
-        let read = |p: &std::path::Path| {
-            std::fs::read(p).map_err(|e| ServerError::Tls(format!("{}: {e}", p.display())))
+        let read = |flag: &str, p: &std::path::Path| {
+            std::fs::read(p).map_err(|e| ServerError::Tls(format!("{flag} {}: {e}", p.display())))
         };
-        let identity = Identity::from_pem(read(cert)?, read(key)?);
+        let identity = Identity::from_pem(read("--tls-cert", cert)?, read("--tls-key", key)?);
         builder = builder
             .tls_config(ServerTlsConfig::new().identity(identity))
-            .map_err(|e| ServerError::Tls(e.to_string()))?;
+            .map_err(|e| {
+                ServerError::Tls(format!(
+                    "--tls-cert {} / --tls-key {}: {}",
+                    cert.display(),
+                    key.display(),
+                    error_chain(&e)
+                ))
+            })?;
     }
     let router = builder
         .add_service(health_svc)
-        .add_service(InterceptedService::new(control, auth.clone()))
+        .add_service(OversizeIsExhausted(InterceptedService::new(
+            control,
+            auth.clone(),
+        )))
         .add_service(InterceptedService::new(reflection_v1, auth.clone()))
         .add_service(InterceptedService::new(reflection_v1alpha, auth));
 
-    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
+    let incoming = limited_incoming(
+        listener,
+        config.max_connections,
+        config.first_message_timeout(),
+        metrics.clone(),
+    );
+    announce()?;
     let mut drain_signal = drain_rx.clone();
     let server = router.serve_with_incoming_shutdown(incoming, async move {
         let _ = drain_signal.wait_for(|d| *d).await;
@@ -188,11 +286,31 @@ pub async fn serve_with(
         let dir = config.store.clone();
         let health = health.clone();
         let store_tx = store_tx.clone();
+        let evicted = metrics.clone();
+        let options = StoreOptions {
+            limits: StoreLimits {
+                max_records: config.max_store_records.max(1),
+                max_bytes: config.max_store_bytes.max(1),
+            },
+            strict: config.strict_store,
+            on_evict: Some(Arc::new(move |id: &dsas_gain_store::GainSetId| {
+                evicted.store_evictions.inc();
+                info!(gain_set_id = %id, "gain set evicted (least recently used; the store is at its bound)");
+            })),
+            ..StoreOptions::default()
+        };
+        let metrics = metrics.clone();
         tokio::spawn(async move {
-            let opened = tokio::task::spawn_blocking(move || GainStore::open(&dir)).await;
+            let opened =
+                tokio::task::spawn_blocking(move || GainStore::open_with(&dir, options)).await;
             match opened {
-                Ok(Ok(store)) => {
-                    info!(records = store.len(), "gain store open");
+                Ok(Ok((store, report))) => {
+                    report_integrity(&report, &metrics, &health).await;
+                    info!(
+                        records = store.len(),
+                        bytes = store.bytes(),
+                        "gain store open"
+                    );
                     let _ = store_tx.send(StoreState::Open(store));
                     set_health(&health, ServingStatus::Serving).await;
                 }
@@ -235,6 +353,7 @@ pub async fn serve_with(
     let _ = drain_tx.send(true);
     health.clear_service_status("").await;
     health.clear_service_status(SERVICE_NAME).await;
+    health.clear_service_status(STORE_INTEGRITY_HEALTH).await;
     if !ended_early {
         let grace = config.shutdown_grace();
         match tokio::time::timeout(grace, &mut server).await {
@@ -305,8 +424,9 @@ pub async fn shutdown_signal() {
     }
 }
 
-/// The `dsas-server` process: bind, print the [`Announcement`]s `dsas-server listening on ADDR` (and
-/// `dsas-server metrics on http://ADDR/metrics`) on stdout, serve until SIGTERM/SIGINT.
+/// The `dsas-server` process: bind, load the configuration (TLS, the token), print the
+/// [`Announcement`]s `dsas-server listening on ADDR` (and `dsas-server metrics on
+/// http://ADDR/metrics`) on stdout, serve until SIGTERM/SIGINT.
 pub async fn run(config: Config) -> Result<(), ServerError> {
     use std::io::Write;
     let listener = TcpListener::bind(config.listen).await?;
@@ -314,19 +434,27 @@ pub async fn run(config: Config) -> Result<(), ServerError> {
         Some(a) => Some(TcpListener::bind(a).await?),
         None => None,
     };
-    {
+    let grpc = Announcement::Listening(listener.local_addr()?);
+    let metrics = metrics_listener
+        .as_ref()
+        .map(|l| l.local_addr().map(Announcement::Metrics))
+        .transpose()?;
+    let announce = move || {
         let mut out = std::io::stdout().lock();
-        writeln!(
-            out,
-            "{}",
-            Announcement::Listening(listener.local_addr()?).line()
-        )?;
-        if let Some(l) = &metrics_listener {
-            writeln!(out, "{}", Announcement::Metrics(l.local_addr()?).line())?;
+        writeln!(out, "{}", grpc.line())?;
+        if let Some(m) = metrics {
+            writeln!(out, "{}", m.line())?;
         }
-        out.flush()?;
-    }
-    serve_with(config, listener, metrics_listener, shutdown_signal()).await
+        out.flush()
+    };
+    serve_announced(
+        config,
+        listener,
+        metrics_listener,
+        shutdown_signal(),
+        announce,
+    )
+    .await
 }
 
 /// `dsas-server healthcheck`: the serving status of `args.service` as grpc.health.v1 reports it.

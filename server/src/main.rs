@@ -3,9 +3,27 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
+use std::io::IsTerminal;
+
 use clap::Parser;
-use dsas_server::{Cli, Command};
+use dsas_server::{Cli, Command, LogFormat};
 use tracing_subscriber::EnvFilter;
+
+/// Logs on stderr: `RUST_LOG` (default `info`); text with colour only on a terminal, or JSON lines.
+fn init_logs(format: LogFormat) {
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let logs = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Text => logs.with_ansi(std::io::stderr().is_terminal()).init(),
+        LogFormat::Json => logs
+            .json()
+            .with_current_span(true)
+            .with_span_list(false)
+            .init(),
+    }
+}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -38,12 +56,7 @@ fn main() -> ExitCode {
         }
         None => {
             // Logs go to stderr; stdout carries only the "listening on" lines.
-            tracing_subscriber::fmt()
-                .with_env_filter(
-                    EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
-                )
-                .with_writer(std::io::stderr)
-                .init();
+            init_logs(cli.config.log_format);
             match runtime.block_on(dsas_server::run(cli.config)) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {

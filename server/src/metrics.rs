@@ -106,6 +106,12 @@ pub struct Metrics {
     pub step_streams: Counter,
     pub active_streams: Gauge,
     pub step_latency: Arc<AtomicHistogram>,
+    pub step_stream_timeouts: Counter,
+    pub connections: Gauge,
+    pub store_evictions: Counter,
+    pub store_records_missing: Gauge,
+    pub store_records_damaged: Gauge,
+    pub syntheses_cancelled: Counter,
     registry: Registry,
 }
 
@@ -187,6 +193,42 @@ impl Metrics {
             "Step streams currently open",
             active_streams.clone(),
         );
+        let step_stream_timeouts = Counter::default();
+        let connections = Gauge::default();
+        let store_evictions = Counter::default();
+        let store_records_missing = Gauge::default();
+        let store_records_damaged = Gauge::default();
+        let syntheses_cancelled = Counter::default();
+        registry.register(
+            "dsas_step_stream_timeouts",
+            "Step streams ended for want of a message (first-message deadline or idle timeout)",
+            step_stream_timeouts.clone(),
+        );
+        registry.register(
+            "dsas_connections",
+            "TCP connections open (bounded by --max-connections)",
+            connections.clone(),
+        );
+        registry.register(
+            "dsas_store_evictions",
+            "Gain-set records evicted (least recently used) to keep the store within its bounds",
+            store_evictions.clone(),
+        );
+        registry.register(
+            "dsas_store_records_missing",
+            "Records the store's manifest lists that the database lost (integrity check at open)",
+            store_records_missing.clone(),
+        );
+        registry.register(
+            "dsas_store_records_damaged",
+            "Records that failed verification at open (integrity check)",
+            store_records_damaged.clone(),
+        );
+        registry.register(
+            "dsas_syntheses_cancelled",
+            "Syntheses dropped before they started because every caller had left",
+            syntheses_cancelled.clone(),
+        );
         registry.register_with_unit(
             "dsas_step_latency",
             "Server-side time to evaluate one Step message (safety stage and law)",
@@ -205,6 +247,12 @@ impl Metrics {
             step_streams,
             active_streams,
             step_latency,
+            step_stream_timeouts,
+            connections,
+            store_evictions,
+            store_records_missing,
+            store_records_damaged,
+            syntheses_cancelled,
             registry,
         }
     }
@@ -283,6 +331,8 @@ mod tests {
             "dsas_gain_cache_hits_total 0",
             "dsas_step_requests_total 0",
             "dsas_active_streams 0",
+            "dsas_store_evictions_total 0",
+            "dsas_connections 0",
             "dsas_step_latency_seconds_count 2",
             "dsas_step_latency_seconds_bucket{le=\"+Inf\"} 2",
             "dsas_step_latency_seconds_bucket{le=\"4e-7\"} 1",

@@ -10,7 +10,11 @@ use tracing::info;
 
 use crate::core::{parse_id, Core};
 use crate::error::ServiceError;
-use crate::step::StepStream;
+use crate::step::{StepStream, StepTimeouts};
+
+/// How long a Step stream refused past `--max-step-streams` keeps its request side open after the
+/// `RESOURCE_EXHAUSTED` answer (see [`SharedControlService::step`]).
+const REFUSED_LINGER: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// The `dsas.v1.SharedControl` service over a [`Core`].
 #[derive(Debug)]
@@ -19,6 +23,7 @@ pub struct SharedControlService {
     step_slots: Arc<Semaphore>,
     max_step_streams: usize,
     fault_ramp_rate: f64,
+    step_timeouts: StepTimeouts,
     shutdown: watch::Receiver<bool>,
 }
 
@@ -27,6 +32,7 @@ impl SharedControlService {
         core: Arc<Core>,
         max_step_streams: usize,
         fault_ramp_rate: f64,
+        step_timeouts: StepTimeouts,
         shutdown: watch::Receiver<bool>,
     ) -> Self {
         Self {
@@ -34,6 +40,7 @@ impl SharedControlService {
             step_slots: Arc::new(Semaphore::new(max_step_streams)),
             max_step_streams,
             fault_ramp_rate,
+            step_timeouts,
             shutdown,
         }
     }
@@ -75,9 +82,9 @@ impl SharedControl for SharedControlService {
 
     async fn list_gain_sets(
         &self,
-        _request: Request<pb::ListGainSetsRequest>,
+        request: Request<pb::ListGainSetsRequest>,
     ) -> Result<Response<pb::ListGainSetsResponse>, Status> {
-        Ok(Response::new(self.core.list().await?))
+        Ok(Response::new(self.core.list(request.get_ref()).await?))
     }
 
     type StepStream = StepStream;
@@ -86,18 +93,31 @@ impl SharedControl for SharedControlService {
         &self,
         request: Request<Streaming<pb::StepRequest>>,
     ) -> Result<Response<Self::StepStream>, Status> {
-        let slot = self.step_slots.clone().try_acquire_owned().map_err(|_| {
-            Status::from(ServiceError::Exhausted(format!(
+        let Ok(slot) = self.step_slots.clone().try_acquire_owned() else {
+            // Dropping the request stream with the answer makes h2 reset the stream (RST_STREAM)
+            // right behind the trailers, and a client still sending its first message may see the
+            // reset before the status. Keep the request side open a little (reading and dropping
+            // what arrives) so that the status is read first.
+            let mut inbound = request.into_inner();
+            tokio::spawn(async move {
+                let _ = tokio::time::timeout(REFUSED_LINGER, async {
+                    while let Ok(Some(_)) = inbound.message().await {}
+                })
+                .await;
+            });
+            return Err(ServiceError::Exhausted(format!(
                 "{} Step streams are open (limit --max-step-streams = {})",
                 self.max_step_streams, self.max_step_streams
-            )))
-        })?;
+            ))
+            .into());
+        };
         Ok(Response::new(StepStream::new(
             self.core.clone(),
             request.into_inner(),
             slot,
             self.fault_ramp_rate,
             self.shutdown.clone(),
+            self.step_timeouts,
         )))
     }
 }

@@ -7,7 +7,7 @@ use std::future::Future;
 use std::pin::Pin;
 use std::sync::Arc;
 use std::task::{Context, Poll};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use dsas_control::safety::{Fault, FaultCode, SafetyStage};
 use dsas_proto::v1 as pb;
@@ -16,7 +16,7 @@ use tokio_stream::Stream;
 use tonic::{Status, Streaming};
 
 use crate::core::{parse_id, Core, ResolvedLaw};
-use crate::error::ServiceError;
+use crate::error::{inbound_status, ServiceError};
 use crate::metrics::Metrics;
 
 /// One Step message of the stream of gain set `id` through its safety stage and the law.
@@ -55,6 +55,51 @@ enum State {
     Done,
 }
 
+/// How long a Step stream waits for its client (`None`: forever).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepTimeouts {
+    /// For the first message (`--first-message-timeout-secs`).
+    pub first_message: Option<Duration>,
+    /// Between two messages (`--step-idle-timeout-secs`).
+    pub idle: Option<Duration>,
+}
+
+/// The idle timeout of a running stream. The timer is re-armed only when it fires (to the last
+/// message's time plus the timeout), so a message costs one clock read, not a timer reset.
+struct Idle {
+    limit: Duration,
+    last: tokio::time::Instant,
+    timer: Pin<Box<tokio::time::Sleep>>,
+}
+
+impl Idle {
+    fn new(limit: Duration) -> Self {
+        let last = tokio::time::Instant::now();
+        Self {
+            limit,
+            last,
+            timer: Box::pin(tokio::time::sleep_until(last + limit)),
+        }
+    }
+
+    /// Whether the stream has been idle for the whole limit (registers the waker otherwise).
+    fn expired(&mut self, cx: &mut Context<'_>) -> bool {
+        while self.timer.as_mut().poll(cx).is_ready() {
+            let due = self.last + self.limit;
+            if tokio::time::Instant::now() >= due {
+                return true;
+            }
+            self.timer.as_mut().reset(due);
+        }
+        false
+    }
+}
+
+fn timed_out(metrics: &Metrics, what: String) -> Status {
+    metrics.step_stream_timeouts.inc();
+    ServiceError::Deadline(what).into()
+}
+
 /// Keeps the active-stream gauge and the stream slot for the life of the stream.
 struct Active {
     metrics: Arc<Metrics>,
@@ -73,6 +118,8 @@ pub struct StepStream {
     metrics: Arc<Metrics>,
     fault_ramp_rate: f64,
     shutdown: Pin<Box<dyn Future<Output = ()> + Send>>,
+    idle: Option<Idle>,
+    idle_limit: Option<Duration>,
     _active: Active,
 }
 
@@ -92,19 +139,34 @@ impl std::fmt::Debug for StepStream {
 impl StepStream {
     /// A stream that reads its first message, resolves the gain set it names, then answers every
     /// message. Errors of the first message end the stream with that status (`InvalidArgument`,
-    /// `NotFound`).
+    /// `NotFound`); a client that sends nothing for the [`StepTimeouts`] gets `DEADLINE_EXCEEDED`.
     pub fn new(
         core: Arc<Core>,
         mut inbound: Streaming<pb::StepRequest>,
         slot: OwnedSemaphorePermit,
         fault_ramp_rate: f64,
         mut shutdown: watch::Receiver<bool>,
+        timeouts: StepTimeouts,
     ) -> Self {
         let metrics = core.metrics.clone();
         metrics.step_streams.inc();
         metrics.active_streams.inc();
         let resolve: Resolve = Box::pin(async move {
-            let first = inbound.message().await?.ok_or_else(|| {
+            let first = match timeouts.first_message {
+                Some(limit) => tokio::time::timeout(limit, inbound.message())
+                    .await
+                    .map_err(|_| {
+                        timed_out(
+                            &core.metrics,
+                            format!(
+                                "no first message within {} s (--first-message-timeout-secs)",
+                                limit.as_secs_f64()
+                            ),
+                        )
+                    })?,
+                None => inbound.message().await,
+            };
+            let first = first.map_err(inbound_status)?.ok_or_else(|| {
                 ServiceError::bad_request(
                     "gain_set_id",
                     "the stream ended before its first message, which must carry it",
@@ -129,6 +191,8 @@ impl StepStream {
             shutdown: Box::pin(async move {
                 let _ = shutdown.wait_for(|s| *s).await;
             }),
+            idle: None,
+            idle_limit: timeouts.idle,
             _active: Active {
                 metrics,
                 _slot: slot,
@@ -162,6 +226,7 @@ impl Stream for StepStream {
                         return Poll::Ready(Some(Err(status)));
                     }
                     Poll::Ready(Ok((inbound, first, law))) => {
+                        this.idle = this.idle_limit.map(Idle::new);
                         this.state = State::Running(Box::new(Running {
                             inbound,
                             first: Some(first),
@@ -174,11 +239,31 @@ impl Stream for StepStream {
                     let req = match run.first.take() {
                         Some(req) => req,
                         None => match Pin::new(&mut run.inbound).poll_next(cx) {
-                            Poll::Pending => return Poll::Pending,
-                            Poll::Ready(Some(Ok(req))) => req,
+                            Poll::Pending => {
+                                if let Some(idle) = &mut this.idle {
+                                    if idle.expired(cx) {
+                                        this.state = State::Done;
+                                        let what = format!(
+                                            "no message for {} s (--step-idle-timeout-secs)",
+                                            idle.limit.as_secs_f64()
+                                        );
+                                        return Poll::Ready(Some(Err(timed_out(
+                                            &this.metrics,
+                                            what,
+                                        ))));
+                                    }
+                                }
+                                return Poll::Pending;
+                            }
+                            Poll::Ready(Some(Ok(req))) => {
+                                if let Some(idle) = &mut this.idle {
+                                    idle.last = tokio::time::Instant::now();
+                                }
+                                req
+                            }
                             Poll::Ready(Some(Err(status))) => {
                                 this.state = State::Done;
-                                return Poll::Ready(Some(Err(status)));
+                                return Poll::Ready(Some(Err(inbound_status(status))));
                             }
                             Poll::Ready(None) => {
                                 this.state = State::Done;

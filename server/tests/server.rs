@@ -82,7 +82,7 @@ async fn thirty_two_concurrent_synthesize_calls_run_one_synthesis_and_survive_si
         .into_inner();
     assert_eq!(Some(got), r.gain_set);
     let list = client
-        .list_gain_sets(pb::ListGainSetsRequest {})
+        .list_gain_sets(pb::ListGainSetsRequest::default())
         .await
         .unwrap()
         .into_inner();
@@ -339,7 +339,7 @@ async fn auth_token_is_required_when_set_and_health_is_exempt() {
     let e = c.synthesize(bad_mass_request()).await.unwrap_err();
     assert_eq!(e.code(), Code::Unauthenticated, "{e:?}");
     let e = c
-        .list_gain_sets(pb::ListGainSetsRequest {})
+        .list_gain_sets(pb::ListGainSetsRequest::default())
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::Unauthenticated);
@@ -361,7 +361,7 @@ async fn auth_token_is_required_when_set_and_health_is_exempt() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
-    let mut r = tonic::Request::new(pb::ListGainSetsRequest {});
+    let mut r = tonic::Request::new(pb::ListGainSetsRequest::default());
     r.metadata_mut()
         .insert("authorization", "Bearer s3cret".parse().unwrap());
     assert!(c
@@ -473,7 +473,7 @@ async fn infeasible_design_is_failed_precondition_and_never_cached() {
     assert!(max > 0.0 && max < 400.0, "{max}");
     assert!(e.metadata().get("dsas-solver-status").is_some());
     let list = c
-        .list_gain_sets(pb::ListGainSetsRequest {})
+        .list_gain_sets(pb::ListGainSetsRequest::default())
         .await
         .unwrap()
         .into_inner();
