@@ -54,6 +54,10 @@ pub(crate) struct RemoteArgs {
     /// Longest reconnection backoff, ms (it starts at 100 ms and doubles).
     #[arg(long, default_value_t = 2000, value_name = "MS")]
     pub(crate) max_backoff_ms: u64,
+    /// How long Synthesize keeps retrying a server it cannot reach (restarting, being replaced), ms; 0:
+    /// one attempt.
+    #[arg(long, default_value_t = 30000, value_name = "MS")]
+    pub(crate) synthesize_retry_ms: u64,
 }
 
 impl RemoteArgs {
@@ -70,6 +74,7 @@ impl RemoteArgs {
         c.step_timeout = Duration::from_millis(self.step_timeout_ms);
         c.connect_timeout = Duration::from_millis(self.connect_timeout_ms);
         c.backoff_max = Duration::from_millis(self.max_backoff_ms);
+        c.synthesize_retry = Duration::from_millis(self.synthesize_retry_ms);
         Ok(c)
     }
 }

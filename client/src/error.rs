@@ -158,6 +158,16 @@ impl ClientError {
         }
     }
 
+    /// The server could not be reached (no connection, a connection timeout, or `UNAVAILABLE`): worth
+    /// retrying an idempotent call.
+    pub fn is_unreachable(&self) -> bool {
+        match self {
+            ClientError::Unreachable { .. } | ClientError::Timeout(_) => true,
+            ClientError::Remote { code, .. } => *code == tonic::Code::Unavailable,
+            _ => false,
+        }
+    }
+
     /// The server's status: infeasible for `FAILED_PRECONDITION` (with the capacity the server gives
     /// in `dsas-max-wind-bound-n`), else [`ClientError::Remote`].
     pub fn from_status(s: &tonic::Status) -> Self {

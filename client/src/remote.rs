@@ -44,6 +44,9 @@ pub struct RemoteConfig {
     /// First reconnection delay; doubles up to `backoff_max`.
     pub backoff_min: Duration,
     pub backoff_max: Duration,
+    /// How long `Synthesize` keeps retrying a server it cannot reach (restarting, being replaced), with
+    /// the same backoff. Zero: one attempt.
+    pub synthesize_retry: Duration,
 }
 
 impl RemoteConfig {
@@ -57,6 +60,7 @@ impl RemoteConfig {
             step_timeout: Duration::from_secs(1),
             backoff_min: Duration::from_millis(100),
             backoff_max: Duration::from_secs(2),
+            synthesize_retry: Duration::from_secs(30),
         }
     }
 }
@@ -138,7 +142,25 @@ impl Remote {
 
     /// `Synthesize` the gain set of `problem` (the server's cache or a synthesis there). Returns the gain
     /// set (with the server's id) and whether the server had it stored already.
+    ///
+    /// `Synthesize` is idempotent (a gain set is a pure function of its problem), so a server that cannot
+    /// be reached is retried with the reconnection backoff for up to `synthesize_retry`; any answer of
+    /// the server, an error included, is final.
     pub fn synthesize(&mut self, problem: &Problem) -> Result<(GainSet, bool), ClientError> {
+        let deadline = Instant::now() + self.cfg.synthesize_retry;
+        let mut delay = self.cfg.backoff_min;
+        loop {
+            match self.synthesize_once(problem) {
+                Err(e) if e.is_unreachable() && Instant::now() + delay < deadline => {
+                    std::thread::sleep(delay);
+                    delay = (delay * 2).min(self.cfg.backoff_max);
+                }
+                r => return r,
+            }
+        }
+    }
+
+    fn synthesize_once(&mut self, problem: &Problem) -> Result<(GainSet, bool), ClientError> {
         let mut c = self.client()?;
         let req = self.request(pb::SynthesizeRequest::from(problem));
         let resp = match self.rt.block_on(c.synthesize(req)) {

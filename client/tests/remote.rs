@@ -308,6 +308,54 @@ fn an_unreachable_server_is_an_outage_with_backoff_not_a_hang() {
     assert_eq!(c.reconnects(), 0);
 }
 
+/// `Synthesize` (idempotent) keeps trying a server that is not there yet, with the reconnection backoff,
+/// for `synthesize_retry`; the server's first answer (here a refusal of a bad problem) is final. With no
+/// retry time it fails at once.
+#[test]
+fn synthesize_waits_for_a_server_that_is_starting() {
+    let port = {
+        let l = TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().port()
+    };
+    let mut cfg = RemoteConfig::new(format!("http://127.0.0.1:{port}"));
+    cfg.connect_timeout = Duration::from_millis(300);
+    cfg.synthesize_retry = Duration::ZERO;
+    let mut bad = dsas_control::Problem::default();
+    bad.vehicle.mass_kg = -1.0;
+    let t = Instant::now();
+    let e = Remote::new(cfg.clone())
+        .unwrap()
+        .synthesize(&bad)
+        .unwrap_err();
+    assert!(e.is_unreachable(), "{e}");
+    assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
+
+    let store = tempfile::tempdir().unwrap();
+    let dir = store.path().to_path_buf();
+    let later = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(1500));
+        ServerProcess::builder()
+            .store(dir.join("store"))
+            .listen(format!("127.0.0.1:{port}"))
+            .start()
+            .unwrap_or_else(|e| panic!("{e}"))
+    });
+    cfg.synthesize_retry = Duration::from_secs(30);
+    cfg.backoff_max = Duration::from_millis(200);
+    let t = Instant::now();
+    let e = Remote::new(cfg).unwrap().synthesize(&bad).unwrap_err();
+    let waited = t.elapsed();
+    let _server = later.join().unwrap();
+    match &e {
+        dsas_client::ClientError::Remote { code, message } => {
+            assert_eq!(*code, tonic::Code::InvalidArgument, "{message}");
+            assert!(message.contains("mass"), "{message}");
+        }
+        other => panic!("expected the server's refusal, got {other}"),
+    }
+    assert!(waited >= Duration::from_millis(1500), "{waited:?}");
+}
+
 #[test]
 fn bad_server_urls_are_refused_by_name() {
     for (url, want) in [

@@ -355,6 +355,8 @@ fn cli_refuses_what_it_cannot_do_with_a_clear_message() {
             "http://127.0.0.1:1",
             "--connect-timeout-ms",
             "500",
+            "--synthesize-retry-ms",
+            "0",
         ])
         .output()
         .unwrap();
