@@ -327,8 +327,14 @@ fn lane_keeping_on_a_curve_remote_equals_local() {
     assert_eq!(rr.len(), rl.len());
     let col = |n: &str| hr.iter().position(|c| c == n).expect(n);
     let (ff, k) = (col("feedforward"), col("curvature"));
-    assert!(rr.iter().all(|r| r[k] > 0.003), "a left circle: curvature sent");
-    assert!(rr.iter().skip(1).all(|r| r[ff] > 5.0), "the feedforward acts");
+    assert!(
+        rr.iter().all(|r| r[k] > 0.003),
+        "a left circle: curvature sent"
+    );
+    assert!(
+        rr.iter().skip(1).all(|r| r[ff] > 5.0),
+        "the feedforward acts"
+    );
     let mut worst = 0.0f64;
     for (x, y) in rr.iter().zip(&rl) {
         for (u, v) in x.iter().zip(y) {

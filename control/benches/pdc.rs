@@ -1,5 +1,6 @@
 //! PDC law (8), (15) with saturation, activity (11) and weighting (9): one evaluation, bare and through
-//! the Step safety stage (input checks, sequence, output checks, ramp), side by side.
+//! the Step safety stage (input checks, sequence, output checks, ramp), side by side; and the curve law
+//! (8c) of a curve design on a 300 m curve (equilibrium, feedforward, the budget-split saturation).
 //! `cargo bench -p dsas-control --bench pdc`
 use std::hint::black_box;
 
@@ -24,6 +25,18 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             input.state[3] += 1e-9; // defeat hoisting across iterations
             black_box(law.evaluate(black_box(&input)))
+        })
+    });
+    p.design.lateral_accel_max_mps2 = 1.25;
+    let curve_law = PdcLaw::from_gain_set(&synthesize(&p).expect("the curve design is feasible"));
+    let mut in_curve = LawInput {
+        curvature: 1.0 / 300.0,
+        ..input
+    };
+    c.bench_function("pdc_law_evaluate_curve", |b| {
+        b.iter(|| {
+            in_curve.state[3] += 1e-9;
+            black_box(curve_law.evaluate(black_box(&in_curve)))
         })
     });
     let mut stage = SafetyStage::new(law.clone(), DEFAULT_RAMP_RATE);

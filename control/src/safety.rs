@@ -468,6 +468,17 @@ mod tests {
         }
     }
 
+    /// A stage whose law has a feedforward budget of `budget` N m (a curve design) when > 0.
+    fn stage_with(gain: f64, budget: f64) -> SafetyStage {
+        let mut g = gain_set(gain);
+        if budget > 0.0 {
+            g.problem.design.lateral_accel_max_mps2 = 1.25;
+            g.lateral_accel_max_mps2 = 1.25;
+            g.feedforward_budget_nm = budget;
+        }
+        SafetyStage::new(PdcLaw::from_gain_set(&g), DEFAULT_RAMP_RATE)
+    }
+
     fn stage(gain: f64) -> SafetyStage {
         SafetyStage::new(PdcLaw::from_gain_set(&gain_set(gain)), DEFAULT_RAMP_RATE)
     }
@@ -737,8 +748,10 @@ mod tests {
             a in sample(), b in sample(),
             seq_b in 0u64..3, dt in prop_oneof![Just(0.0), Just(-1e-3), Just(1e-3), Just(f64::NAN), 0.0f64..0.2],
             gain in prop_oneof![Just(1.0), Just(40.0), Just(1e306)],
+            budget in prop_oneof![Just(0.0), Just(9.1)],
         ) {
-            let mut st = stage(gain);
+            // With a budget the law adds the curvature feedforward (8c): the bound holds the same.
+            let mut st = stage_with(gain, budget);
             let u_max = Problem::default().design.u_max_nm;
             let (seq_a, t_a) = (1u64, 1.0);
             let oa = st.step(seq_a, t_a, &a);

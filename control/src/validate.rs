@@ -125,8 +125,15 @@ fn plausible_value(p: &Problem, field: &str) -> Option<f64> {
 
 /// Check the [`PLAUSIBLE_RANGES`] (the error names the field, the range and the value).
 pub fn plausible(p: &Problem) -> Result<(), ControlError> {
-    for &(field, lo, hi, unit) in PLAUSIBLE_RANGES {
-        let Some(x) = plausible_value(p, field) else {
+    PLAUSIBLE_RANGES
+        .iter()
+        .try_for_each(|&(field, ..)| plausible_field(p, field))
+}
+
+/// Check the [`PLAUSIBLE_RANGES`] entry of `field` (none: nothing to check).
+fn plausible_field(p: &Problem, field: &str) -> Result<(), ControlError> {
+    for &(f, lo, hi, unit) in PLAUSIBLE_RANGES.iter().filter(|r| r.0 == field) {
+        let Some(x) = plausible_value(p, f) else {
             continue;
         };
         if !(lo..=hi).contains(&x) {
@@ -196,6 +203,9 @@ pub fn validate(p: &Problem) -> Result<(), ControlError> {
     let s = &p.design;
     positive("design.speed_min_mps", s.speed_min_mps)?;
     positive("design.speed_max_mps", s.speed_max_mps)?;
+    // A speed outside its plausible range is named before the order of the two is judged.
+    plausible_field(p, "design.speed_min_mps")?;
+    plausible_field(p, "design.speed_max_mps")?;
     if s.speed_max_mps <= s.speed_min_mps {
         return Err(ControlError::invalid(
             "design.speed_max_mps",
@@ -381,5 +391,82 @@ mod tests {
             e.starts_with("design.weighting") && e.contains("1.2500"),
             "{e}"
         );
+    }
+
+    /// The value of the [`PLAUSIBLE_RANGES`] field `field` in `p`, mutable.
+    fn field_mut<'a>(p: &'a mut Problem, field: &str) -> &'a mut f64 {
+        let (v, d, s) = (&mut p.vehicle, &mut p.driver, &mut p.design);
+        match field {
+            "vehicle.mass_kg" => &mut v.mass_kg,
+            "vehicle.front_axle_distance_m" => &mut v.front_axle_distance_m,
+            "vehicle.rear_axle_distance_m" => &mut v.rear_axle_distance_m,
+            "vehicle.wind_arm_m" => &mut v.wind_arm_m,
+            "vehicle.look_ahead_m" => &mut v.look_ahead_m,
+            "vehicle.tire_contact_length_m" => &mut v.tire_contact_length_m,
+            "vehicle.yaw_inertia_kg_m2" => &mut v.yaw_inertia_kg_m2,
+            "vehicle.steering_inertia_kg_m2" => &mut v.steering_inertia_kg_m2,
+            "vehicle.steering_ratio" => &mut v.steering_ratio,
+            "vehicle.steering_damping_nms_per_rad" => &mut v.steering_damping_nms_per_rad,
+            "vehicle.front_cornering_stiffness_n_per_rad" => {
+                &mut v.front_cornering_stiffness_n_per_rad
+            }
+            "vehicle.rear_cornering_stiffness_n_per_rad" => {
+                &mut v.rear_cornering_stiffness_n_per_rad
+            }
+            "vehicle.drag_coefficient_x" => &mut v.drag_coefficient_x,
+            "vehicle.drag_coefficient_y" => &mut v.drag_coefficient_y,
+            "vehicle.time_to_tangent_s" => &mut v.time_to_tangent_s,
+            "vehicle.preview_time_s" => &mut v.preview_time_s,
+            "driver.k_d1_nm_per_rad" => &mut d.k_d1_nm_per_rad,
+            "driver.k_d2_nm_per_rad" => &mut d.k_d2_nm_per_rad,
+            "driver.max_torque_nm" => &mut d.max_torque_nm,
+            "design.speed_min_mps" => &mut s.speed_min_mps,
+            "design.speed_max_mps" => &mut s.speed_max_mps,
+            "design.u_max_nm" => &mut s.u_max_nm,
+            other => panic!("no field {other}"),
+        }
+    }
+
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: std::env::var("DSAS_PROPTEST_CASES").ok().and_then(|c| c.parse().ok()).unwrap_or(100_000),
+            failure_persistence: None,
+            ..ProptestConfig::default()
+        })]
+
+        /// Request validation (issue 11): one parameter of the default problem set to anything, hostile
+        /// values included. Never a panic; a value outside its plausible range (or not finite) is refused
+        /// naming exactly that field; an accepted problem has every parameter in its range.
+        #[test]
+        fn validation_names_the_one_bad_field(
+            k in 0..PLAUSIBLE_RANGES.len(),
+            x in prop_oneof![
+                Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY), Just(0.0), Just(-0.0),
+                Just(5e-324), Just(-1.0), Just(1e300), Just(f64::MAX), Just(f64::MIN_POSITIVE),
+                any::<f64>(), -1e7f64..1e7,
+            ],
+            inside in 0.0f64..=1.0,
+            in_range in any::<bool>(),
+        ) {
+            let (field, lo, hi, _) = PLAUSIBLE_RANGES[k];
+            let mut p = Problem::default();
+            let value = if in_range { lo + inside * (hi - lo) } else { x };
+            *field_mut(&mut p, field) = value;
+            let r = validate(&p);
+            if !(lo..=hi).contains(&value) {
+                match &r {
+                    Err(ControlError::InvalidField { field: f, .. }) => prop_assert_eq!(f.as_str(), field),
+                    other => prop_assert!(false, "{field} = {value}: {other:?}"),
+                }
+            }
+            if r.is_ok() {
+                for &(f, lo, hi, _) in PLAUSIBLE_RANGES {
+                    let v = plausible_value(&p, f).unwrap();
+                    prop_assert!((lo..=hi).contains(&v), "{f} = {v} accepted");
+                }
+            }
+        }
     }
 }

@@ -104,7 +104,8 @@ impl Cubic {
         // The speed is at least 1, so the end lies in [0, length].
         let probe = Self::with_table(u, coeffs, length, length)?;
         let u_end = probe.param_of_arc(length);
-        if !(u_end > 0.0) {
+        // (NaN too.)
+        if u_end.is_nan() || u_end <= 0.0 {
             return Err("no positive u reaches the geometry's length".into());
         }
         let mut c = Self::with_table(u, coeffs, length, u_end)?;
@@ -150,7 +151,7 @@ impl Cubic {
         let min_speed = (0..=4 * n)
             .map(|j| c.speed(p_end * j as f64 / (4 * n) as f64))
             .fold(f64::INFINITY, f64::min);
-        if !(min_speed > 1e-9 * length / p_end) {
+        if min_speed.is_nan() || min_speed <= 1e-9 * length / p_end {
             return Err("the curve has a cusp (its tangent vanishes)".into());
         }
         Ok(c)
