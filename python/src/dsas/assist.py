@@ -1,0 +1,335 @@
+"""The Step session: one ``dsas.v1.SharedControl/Step`` stream in lockstep (send sample ``seq``, wait for
+its reply), with the Rust client's fail-safe.
+
+Fail-safe: when the reply to a sample does not come within ``step_timeout`` (or the stream breaks, or the
+server cannot be reached), :meth:`Assist.step` does not raise: it returns zero torque with
+``fault_code == FaultCode.OUTAGE`` and counts the sample in :attr:`Assist.outages`. The stream is dropped
+and re-opened on a later sample, not before an exponential backoff (``backoff_min`` doubling up to
+``backoff_max``, wall clock), as ``dsas run --server`` does; :attr:`Assist.reconnects` counts the re-opened
+streams."""
+
+from __future__ import annotations
+
+import enum
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
+
+import grpc
+
+from dsas.errors import DsasError, from_rpc_error
+from dsas.v1 import shared_control_pb2 as pb
+
+if TYPE_CHECKING:
+    from dsas.client import Client
+
+__all__ = ["Assist", "FaultCode", "StepOutput", "STATE_FIELDS"]
+
+#: The state's order, ``x = [v_y, r, psi_l, y_l, delta, delta_dot]``.
+STATE_FIELDS = ("v_y", "r", "psi_l", "y_l", "delta", "delta_dot")
+
+
+class FaultCode(enum.IntEnum):
+    """Why a sample got no (or a ramping) assistance: the ``dsas.v1.FaultCode`` enum. ``OUTAGE`` is the
+    client's own: no answer in time."""
+
+    NONE = 0
+    NON_FINITE_INPUT = 1
+    IMPLAUSIBLE_INPUT = 2
+    MISSING_INPUT = 3
+    SPEED_OUTSIDE_PREMISE = 4
+    NON_FINITE_OUTPUT = 5
+    STALE_SAMPLE = 6
+    GAIN_SET_MISMATCH = 7
+    OUTAGE = 8
+
+
+# The server's fault texts (the `fault` field) as codes, for a server that sends no `fault_code`.
+_FAULT_TEXT = {
+    "state: non-finite value": FaultCode.NON_FINITE_INPUT,
+    "v_x: non-finite value": FaultCode.NON_FINITE_INPUT,
+    "driver_torque: non-finite value": FaultCode.NON_FINITE_INPUT,
+    "driver_state: non-finite value": FaultCode.NON_FINITE_INPUT,
+    "t: non-finite value": FaultCode.NON_FINITE_INPUT,
+    "v_x: outside the premise range of the gain set": FaultCode.SPEED_OUTSIDE_PREMISE,
+    "driver_state: outside [0, 1]": FaultCode.IMPLAUSIBLE_INPUT,
+    "state: missing": FaultCode.MISSING_INPUT,
+}
+
+
+def _fault_code(r: pb.StepResponse) -> FaultCode:
+    if not r.fault:
+        return FaultCode.NONE
+    if r.fault.startswith("gain_set_id"):
+        return FaultCode.GAIN_SET_MISMATCH
+    return _FAULT_TEXT.get(r.fault, FaultCode.IMPLAUSIBLE_INPUT)
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """The reply to one sample. ``torque`` is the assistance torque ``T_c = mu(theta_d) sat(u)`` (N m) to
+    apply; on a fault or an outage it is 0 (``fault``/``fault_code`` say why, ``outage`` is True when the
+    server did not answer in time)."""
+
+    seq: int
+    t: float
+    torque: float
+    u: float
+    u_sat: float
+    saturated: bool
+    mu: float
+    theta_d: float
+    memberships: tuple[float, ...]
+    lyapunov: float
+    in_invariant_set: bool
+    fault: str
+    fault_code: FaultCode
+    outage: bool
+    #: Wall time of the round trip, s.
+    latency_s: float
+
+    @classmethod
+    def from_proto(cls, r: pb.StepResponse, t: float, latency_s: float) -> "StepOutput":
+        return cls(
+            seq=r.seq,
+            t=t,
+            torque=r.assist_torque,
+            u=r.u,
+            u_sat=r.u_sat,
+            saturated=r.saturated,
+            mu=r.mu,
+            theta_d=r.theta_d,
+            memberships=tuple(r.memberships),
+            lyapunov=r.lyapunov,
+            in_invariant_set=r.in_invariant_set,
+            fault=r.fault,
+            fault_code=_fault_code(r),
+            outage=False,
+            latency_s=latency_s,
+        )
+
+    @classmethod
+    def outage_of(cls, seq: int, t: float, why: str, latency_s: float) -> "StepOutput":
+        return cls(
+            seq=seq,
+            t=t,
+            torque=0.0,
+            u=0.0,
+            u_sat=0.0,
+            saturated=False,
+            mu=0.0,
+            theta_d=0.0,
+            memberships=(),
+            lyapunov=0.0,
+            in_invariant_set=False,
+            fault=why,
+            fault_code=FaultCode.OUTAGE,
+            outage=True,
+            latency_s=latency_s,
+        )
+
+
+_CLOSE = object()
+
+# Errors of opening a stream that waiting cannot cure (a wrong gain-set id or token): raised, not outages.
+_CONFIGURATION_ERRORS = (
+    grpc.StatusCode.INVALID_ARGUMENT,
+    grpc.StatusCode.NOT_FOUND,
+    grpc.StatusCode.UNAUTHENTICATED,
+    grpc.StatusCode.PERMISSION_DENIED,
+)
+
+
+class _Stream:
+    """One open Step call: requests go through a queue that gRPC's thread drains; a reader thread moves
+    the replies into another queue, so that waiting for one reply can time out."""
+
+    def __init__(self, stub: Any, metadata: Sequence[tuple[str, str]]) -> None:
+        self.requests: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self.replies: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self.call = stub.Step(self._outbound(), metadata=metadata)
+        self.reader = threading.Thread(target=self._read, name="dsas-step-reader", daemon=True)
+        self.reader.start()
+
+    def _outbound(self) -> Iterator[pb.StepRequest]:
+        while True:
+            r = self.requests.get()
+            if r is _CLOSE:
+                return
+            yield r
+
+    def _read(self) -> None:
+        try:
+            for r in self.call:
+                self.replies.put(r)
+            self.replies.put(DsasError("the server ended the Step stream", code=grpc.StatusCode.UNAVAILABLE))
+        except grpc.RpcError as e:
+            self.replies.put(from_rpc_error(e))
+        except Exception as e:  # noqa: BLE001 - handed to the caller, never lost
+            self.replies.put(DsasError(f"Step stream failed: {e}"))
+
+    def exchange(self, req: pb.StepRequest, timeout: float) -> pb.StepResponse:
+        self.requests.put(req)
+        try:
+            r = self.replies.get(timeout=timeout)
+        except queue.Empty:
+            raise TimeoutError(f"no reply within {timeout * 1e3:.0f} ms") from None
+        if isinstance(r, Exception):
+            raise r
+        return r
+
+    def close(self) -> None:
+        self.requests.put(_CLOSE)
+        self.call.cancel()
+
+
+def _state_message(state: Any) -> pb.VehicleState:
+    """``state`` (a sequence of 6 floats in :data:`STATE_FIELDS` order, or a mapping by name) as the
+    message. Every field is sent; a missing entry (None) is sent as NaN, which the server reports as a
+    non-finite input fault."""
+    if isinstance(state, Mapping):
+        values = [state.get(k) for k in STATE_FIELDS]
+    else:
+        values = list(state)
+        if len(values) != 6:
+            raise ValueError(f"state: 6 values expected ({', '.join(STATE_FIELDS)}), got {len(values)}")
+    return pb.VehicleState(**{k: (math.nan if v is None else float(v)) for k, v in zip(STATE_FIELDS, values)})
+
+
+def _f(v: float | None) -> float:
+    return math.nan if v is None else float(v)
+
+
+class Assist:
+    """A Step session with one gain set; use it as a context manager (``with client.assist(g) as a``).
+
+    ``step_timeout`` bounds each round trip (s); ``connect_timeout`` bounds opening the stream and its
+    first reply. The session keeps ``seq`` and, unless ``step`` is given ``t``, the time (s since the
+    session opened; both must increase strictly within a stream)."""
+
+    def __init__(
+        self,
+        client: "Client",
+        gain_set_id: str,
+        step_timeout: float = 1.0,
+        connect_timeout: float = 2.0,
+        backoff_min: float = 0.1,
+        backoff_max: float = 2.0,
+    ) -> None:
+        if not (step_timeout > 0 and connect_timeout > 0 and 0 < backoff_min <= backoff_max):
+            raise ValueError("step_timeout and connect_timeout must be > 0, 0 < backoff_min <= backoff_max")
+        self._client = client
+        self.gain_set_id = gain_set_id
+        self.step_timeout = step_timeout
+        self.connect_timeout = connect_timeout
+        self.backoff_min = backoff_min
+        self.backoff_max = backoff_max
+        self._stream: _Stream | None = None
+        self._next_attempt: float | None = None
+        self._delay = 0.0
+        self._streams_opened = 0
+        self._seq = 0
+        self._t0 = time.monotonic()
+        #: Samples that got no answer in time (zero torque applied).
+        self.outages = 0
+        #: Samples the server answered with a fault.
+        self.faults = 0
+        #: The first outage's reason.
+        self.first_outage: str | None = None
+
+    @property
+    def reconnects(self) -> int:
+        """Streams re-opened after a loss."""
+        return max(self._streams_opened - 1, 0)
+
+    def __enter__(self) -> "Assist":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """End the stream (also on leaving the ``with`` block)."""
+        if self._stream is not None:
+            self._stream.close()
+            self._stream = None
+
+    def _lost(self, why: str) -> None:
+        self.close()
+        self._delay = self.backoff_min if self._delay == 0 else min(2 * self._delay, self.backoff_max)
+        self._next_attempt = time.monotonic() + self._delay
+
+    def step(
+        self,
+        state: Any,
+        *,
+        v_x: float,
+        driver_torque: float = 0.0,
+        driver_state: float = 1.0,
+        curvature: float | None = None,
+        t: float | None = None,
+    ) -> StepOutput:
+        """One sample: ``state`` ``[v_y, r, psi_l, y_l, delta, delta_dot]`` (or a mapping by name),
+        longitudinal speed ``v_x`` (m/s), measured driver torque (N m), driver-state monitor output in
+        [0, 1], road ``curvature`` (1/m, > 0 left; None = straight; sent once the server's contract has the
+        field) and the sample time ``t`` (s; default: seconds since the session opened). Never raises for
+        the server's absence (see the module's fail-safe); raises :class:`DsasError` when the stream cannot
+        be opened for a reason waiting cannot cure (``NOT_FOUND`` gain set, ``INVALID_ARGUMENT``,
+        ``UNAUTHENTICATED``)."""
+        seq = self._seq
+        self._seq += 1
+        if t is None:
+            t = time.monotonic() - self._t0
+        req = pb.StepRequest(
+            seq=seq,
+            t=float(t),
+            state=_state_message(state),
+            v_x=_f(v_x),
+            driver_torque=_f(driver_torque),
+            driver_state=_f(driver_state),
+        )
+        _ = curvature  # the current contract has no curvature field yet
+        started = time.perf_counter()
+        if self._stream is None:
+            now = time.monotonic()
+            if self._next_attempt is not None and now < self._next_attempt:
+                return self._outage(
+                    seq, t, f"disconnected, next attempt in {(self._next_attempt - now) * 1e3:.0f} ms", started
+                )
+            req.gain_set_id = self.gain_set_id
+            try:
+                self._stream = _Stream(self._client._stub, self._client._metadata)
+                r = self._stream.exchange(req, self.connect_timeout + self.step_timeout)
+            except DsasError as e:
+                self._lost(str(e))
+                if e.code in _CONFIGURATION_ERRORS:
+                    raise
+                return self._outage(seq, t, f"{self._client.url}: {e}", started)
+            except TimeoutError as e:
+                self._lost(str(e))
+                return self._outage(seq, t, f"{self._client.url}: {e}", started)
+            self._streams_opened += 1
+            self._delay = 0.0
+            self._next_attempt = None
+        else:
+            try:
+                r = self._stream.exchange(req, self.step_timeout)
+            except (DsasError, TimeoutError) as e:
+                self._lost(str(e))
+                return self._outage(seq, t, f"{self._client.url}: {e}", started)
+        if r.seq != seq:
+            self._lost("out of order")
+            return self._outage(seq, t, f"{self._client.url}: reply for seq {r.seq} to seq {seq}", started)
+        out = StepOutput.from_proto(r, t, time.perf_counter() - started)
+        if out.fault:
+            self.faults += 1
+        return out
+
+    def _outage(self, seq: int, t: float, why: str, started: float) -> StepOutput:
+        self.outages += 1
+        if self.first_outage is None:
+            self.first_outage = f"t = {t:.3f} s: {why}"
+        return StepOutput.outage_of(seq, t, why, time.perf_counter() - started)

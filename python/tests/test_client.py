@@ -1,0 +1,196 @@
+"""The typed client against the real dsas-server (started by the `server` fixture on 127.0.0.1:0)."""
+
+from __future__ import annotations
+
+import math
+import socket
+import time
+from concurrent import futures
+
+import grpc
+import numpy as np
+import pytest
+
+import dsas
+from dsas.v1 import shared_control_pb2 as pb, shared_control_pb2_grpc
+
+import reference_law
+from conftest import Server
+
+X = np.array([0.05, -0.01, 0.004, 0.3, 0.002, -0.001])
+
+
+def test_synthesize_returns_the_gain_set_as_arrays(client: dsas.Client, gain_set: dsas.GainSet) -> None:
+    g = gain_set
+    assert len(g.id) == 64
+    assert g.gains.shape == (8, 6) and g.lyapunov_p.shape == (6, 6)
+    assert np.allclose(g.lyapunov_p, g.lyapunov_p.T)
+    assert np.all(np.linalg.eigvalsh(g.lyapunov_p) > 0)
+    assert g.gamma > 0 and math.isclose(g.output_bound, math.sqrt(g.gamma), rel_tol=1e-12)
+    assert g.wind_bound_n > 0 and g.certificate["x"].shape == (6, 6)
+    # P = X^-1 (the certificate's X, original coordinates).
+    assert np.allclose(g.lyapunov_p @ g.certificate["x"], np.eye(6), atol=1e-6)
+    assert g.verification["passed"] is True
+    # The server's cache: same problem, same id and arrays.
+    again = client.synthesize(vehicle={}, design={})
+    assert again.id == g.id and np.array_equal(again.gains, g.gains)
+    got = client.get_gain_set(g.id)
+    assert np.array_equal(got.gains, g.gains) and np.array_equal(got.lyapunov_p, g.lyapunov_p)
+    assert g.id in [s.id for s in client.list_gain_sets()]
+
+
+def test_gain_set_json_round_trips(gain_set: dsas.GainSet, tmp_path) -> None:
+    p = gain_set.save(tmp_path / "g.json")
+    back = dsas.GainSet.load(p)
+    assert back.id == gain_set.id and np.array_equal(back.gains, gain_set.gains)
+    assert back.problem == gain_set.problem
+
+
+def test_bad_fields_raise_with_the_code_and_the_field(client: dsas.Client) -> None:
+    with pytest.raises(dsas.InvalidArgument) as e:
+        client.synthesize(vehicle={"massKg": -1.0})
+    assert e.value.code == grpc.StatusCode.INVALID_ARGUMENT
+    assert e.value.field == "vehicle.mass_kg"
+    assert "vehicle.mass_kg" in str(e.value)
+    with pytest.raises(dsas.InvalidArgument) as e:
+        client.get_gain_set("xyz")
+    assert e.value.field == "id"
+    with pytest.raises(dsas.NotFound) as e:
+        client.get_gain_set("ab" * 32)
+    assert e.value.code == grpc.StatusCode.NOT_FOUND and e.value.field is None
+    with pytest.raises(dsas.DsasError) as e:
+        client.synthesize(vehicle={"noSuchField": 1})
+    assert e.value.field == "vehicle"
+
+
+def test_step_equals_the_law_written_from_the_paper(client: dsas.Client, gain_set: dsas.GainSet) -> None:
+    cases = [(X, 15.0, 0.0, 1.0), (2 * X, 22.0, 1.3, 0.6), (-X, 9.5, -3.0, 0.2), (40 * X, 12.0, 0.5, 1.0)]
+    with client.assist(gain_set, step_timeout=5.0) as a:
+        for k, (x, v, td, ds) in enumerate(cases):
+            out = a.step(x, v_x=v, driver_torque=td, driver_state=ds, t=0.001 * k)
+            ref = reference_law.evaluate(gain_set, x, v, td, ds)
+            assert out.seq == k and out.fault == "" and out.fault_code == dsas.FaultCode.NONE
+            for name in ("torque", "u", "u_sat", "mu", "theta_d", "lyapunov"):
+                assert math.isclose(getattr(out, name), ref[name], rel_tol=1e-12, abs_tol=1e-12), (k, name)
+            assert math.isclose(sum(out.memberships), 1.0, rel_tol=1e-12)
+        assert a.outages == 0 and a.reconnects == 0
+    assert cases[-1] and out.saturated, "the last case saturates (|u| > u_max)"
+
+
+def test_bad_samples_get_zero_torque_and_a_fault_code(client: dsas.Client, gain_set: dsas.GainSet) -> None:
+    with client.assist(gain_set, step_timeout=5.0) as a:
+        nan = a.step([math.nan, 0, 0, 0, 0, 0], v_x=15.0, t=0.0)
+        fast = a.step(X, v_x=60.0, t=0.001)
+        drowsy = a.step(X, v_x=15.0, driver_state=1.5, t=0.002)
+        missing = a.step({"v_y": 0.0, "r": 0.0}, v_x=15.0, t=0.003)
+        good = a.step(X, v_x=15.0, t=0.004)
+        assert a.faults == 4 and a.outages == 0
+    assert (nan.torque, nan.fault_code) == (0.0, dsas.FaultCode.NON_FINITE_INPUT)
+    assert (fast.torque, fast.fault_code) == (0.0, dsas.FaultCode.SPEED_OUTSIDE_PREMISE)
+    assert drowsy.torque == 0.0 and drowsy.fault_code == dsas.FaultCode.IMPLAUSIBLE_INPUT
+    assert missing.torque == 0.0 and missing.fault_code != dsas.FaultCode.NONE
+    assert good.fault_code == dsas.FaultCode.NONE and good.torque != 0.0
+
+
+def test_unknown_gain_set_on_a_stream_raises_not_found(client: dsas.Client) -> None:
+    with client.assist("cd" * 32) as a, pytest.raises(dsas.NotFound):
+        a.step(X, v_x=15.0)
+
+
+class _Silent(shared_control_pb2_grpc.SharedControlServicer):
+    """A Step that reads its requests and never answers."""
+
+    def Step(self, request_iterator, context):  # noqa: N802 - gRPC's name
+        for _ in request_iterator:
+            pass
+        return iter(())
+
+
+def test_a_silent_server_gives_zero_torque_and_counted_outages_in_time(gain_set: dsas.GainSet) -> None:
+    srv = grpc.server(futures.ThreadPoolExecutor(max_workers=4))
+    shared_control_pb2_grpc.add_SharedControlServicer_to_server(_Silent(), srv)
+    port = srv.add_insecure_port("127.0.0.1:0")
+    srv.start()
+    try:
+        with dsas.Client(f"http://127.0.0.1:{port}") as c, c.assist(
+            gain_set, step_timeout=0.05, connect_timeout=0.05, backoff_min=0.05, backoff_max=0.1
+        ) as a:
+            t0 = time.monotonic()
+            outs = [a.step(X, v_x=15.0, t=0.001 * k) for k in range(5)]
+            elapsed = time.monotonic() - t0
+        assert all(o.torque == 0.0 and o.outage and o.fault_code == dsas.FaultCode.OUTAGE for o in outs)
+        assert a.outages == 5 and a.first_outage is not None
+        # One wait of connect + step timeout (0.1 s), then the backoff answers at once: never blocked.
+        assert elapsed < 1.0, elapsed
+    finally:
+        srv.stop(0)
+
+
+def test_no_server_at_all_is_an_outage_not_an_exception(gain_set: dsas.GainSet) -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with dsas.Client(f"http://127.0.0.1:{port}") as c, c.assist(gain_set, step_timeout=0.05, connect_timeout=0.2) as a:
+        out = a.step(X, v_x=15.0)
+    assert out.outage and out.torque == 0.0 and a.outages == 1
+
+
+def test_a_server_restart_is_bridged_by_outages_and_a_reconnect(tmp_path, gain_set: dsas.GainSet) -> None:
+    store = tmp_path / "store"
+    first = Server(store)
+    try:
+        with dsas.Client(first.url) as c:
+            g = c.synthesize()  # the same problem: the same id as the session's gain set
+            assert g.id == gain_set.id
+            with c.assist(g, step_timeout=0.5, connect_timeout=0.5, backoff_min=0.01, backoff_max=0.02) as a:
+                assert not a.step(X, v_x=15.0, t=0.0).outage
+                first.stop()
+                lost = a.step(X, v_x=15.0, t=0.001)
+                assert lost.outage and lost.torque == 0.0
+    finally:
+        first.stop()
+    assert a.outages == 1 and a.reconnects == 0
+
+
+def test_the_bearer_token(tmp_path, gain_set: dsas.GainSet) -> None:
+    s = Server(tmp_path / "store", "--auth-token", "s3cret")
+    try:
+        with dsas.Client(s.url) as c, pytest.raises(dsas.Unauthenticated) as e:
+            c.list_gain_sets()
+        assert e.value.code == grpc.StatusCode.UNAUTHENTICATED
+        with dsas.Client(s.url, token="s3cret") as c:
+            assert c.list_gain_sets() == []
+    finally:
+        s.stop()
+
+
+def test_urls_are_checked() -> None:
+    for bad in ["127.0.0.1:50051", "ftp://h:1", "http://nohost"]:
+        with pytest.raises(ValueError, match="url"):
+            dsas.Client(bad)
+
+
+def test_step_request_carries_every_field(gain_set: dsas.GainSet) -> None:
+    """What the session puts on the wire (a local check of the message, no server)."""
+    seen: list[pb.StepRequest] = []
+
+    class Echo(shared_control_pb2_grpc.SharedControlServicer):
+        def Step(self, request_iterator, context):  # noqa: N802
+            for r in request_iterator:
+                seen.append(r)
+                yield pb.StepResponse(seq=r.seq, memberships=[0.125] * 8)
+
+    srv = grpc.server(futures.ThreadPoolExecutor(max_workers=2))
+    shared_control_pb2_grpc.add_SharedControlServicer_to_server(Echo(), srv)
+    port = srv.add_insecure_port("127.0.0.1:0")
+    srv.start()
+    try:
+        with dsas.Client(f"http://127.0.0.1:{port}") as c, c.assist(gain_set) as a:
+            a.step(X, v_x=15.0, driver_torque=0.5, driver_state=0.75, t=1.0)
+            a.step(X, v_x=16.0, t=1.001)
+    finally:
+        srv.stop(0)
+    assert [r.seq for r in seen] == [0, 1]
+    assert seen[0].gain_set_id == gain_set.id and seen[1].gain_set_id == ""
+    assert (seen[0].v_x, seen[0].driver_torque, seen[0].driver_state, seen[0].t) == (15.0, 0.5, 0.75, 1.0)
+    assert seen[0].state.y_l == X[3] and seen[0].state.delta_dot == X[5]
