@@ -8,7 +8,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 SYSTEM_PACKAGES := libopenblas-dev fonts-dejavu-core
 export CARGO_TERM_COLOR ?= never
 
-.PHONY: deps system-deps demo test lint bench
+.PHONY: deps system-deps demo test lint bench python-test fmu
 
 deps: system-deps $(VENV)/.installed
 
@@ -32,6 +32,7 @@ demo: deps
 test: deps lint
 	cargo build --workspace --all-targets
 	cargo test --workspace -- --test-threads 2
+	$(MAKE) python-test
 	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml
 	$(PROXY_CONFIG_SYNC)
 	tests/containers/e2e.sh
@@ -68,3 +69,26 @@ replicas-test: deps
 # The Kubernetes ConfigMap of the proxy carries deploy/haproxy/haproxy.cfg verbatim.
 PROXY_CONFIG_SYNC = $(PY) tools/configmap_sync.py deploy/k8s/dsas-proxy.yaml dsas-proxy haproxy.cfg \
 	deploy/haproxy/haproxy.cfg
+
+# Issue 14: the Python package (python/, `dsas-client`) and the FMU (fmu/, dsas-assist.fmu).
+# `make fmu` packs the dsas-fmu cdylib (FMU_PROFILE=debug, the default, or release) with the committed
+# fmu/modelDescription.xml into target/fmu/dsas-assist.fmu. It builds what `make test` builds (the same
+# features: a `-p dsas-fmu` build alone would rebuild tonic and its dependents without the server's).
+FMU_PROFILE ?= debug
+FMU := target/fmu/dsas-assist.fmu
+fmu:
+	cargo build --workspace --all-targets $(if $(filter release,$(FMU_PROFILE)),--release)
+	python3 fmu/package.py target/$(FMU_PROFILE) $(FMU)
+
+# `make python-test`, also a step of `make test`: installs the package (`pip install ./python`, as a user
+# would) and its test needs (python/requirements-dev.txt) into $(VENV), builds dsas-server, dsas and the
+# FMU, then runs pytest: the client against the real server, the stubs' freshness, the CommonRoad example
+# against `dsas run wind-gust`, the FMU in fmpy (about 1 to 2 minutes; bounded at 5).
+PYTHON_SOURCES := $(shell find python/src python/pyproject.toml -type f -not -path '*/__pycache__/*' 2>/dev/null)
+$(VENV)/.python-installed: $(VENV)/.installed python/requirements-dev.txt $(PYTHON_SOURCES)
+	$(PY) -m pip install -q -r python/requirements-dev.txt
+	$(PY) -m pip install -q --force-reinstall --no-deps ./python
+	touch $@
+
+python-test: deps $(VENV)/.python-installed fmu
+	cd python && timeout 300 $(abspath $(PY)) -m pytest -q -p no:cacheprovider tests

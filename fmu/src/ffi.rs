@@ -178,6 +178,7 @@ pub extern "C" fn fmi3InstantiateModelExchange(
 
 /// `fmi3InstantiateCoSimulation`: a new instance with the start values (null for another token).
 #[allow(unsafe_code)] // #[no_mangle]: the importer looks the C name up.
+#[allow(clippy::too_many_arguments)] // the C signature of the standard
 #[no_mangle]
 pub extern "C" fn fmi3InstantiateCoSimulation(
     instance_name: *const c_char,
@@ -193,7 +194,7 @@ pub extern "C" fn fmi3InstantiateCoSimulation(
     log: Option<LogFn>,
     _intermediate_update: *const c_void,
 ) -> *mut c_void {
-    let made = catch_unwind(|| {
+    let made = catch_unwind(AssertUnwindSafe(|| {
         let fmu = Fmu {
             model: Instance::new(),
             name: c_str(instance_name).unwrap_or("dsas-assist").to_string(),
@@ -211,12 +212,13 @@ pub extern "C" fn fmi3InstantiateCoSimulation(
             return std::ptr::null_mut();
         }
         Box::into_raw(Box::new(fmu)) as *mut c_void
-    });
+    }));
     made.unwrap_or(std::ptr::null_mut())
 }
 
 /// `fmi3InstantiateScheduledExecution`: not offered.
 #[allow(unsafe_code)] // #[no_mangle]: the importer looks the C name up.
+#[allow(clippy::too_many_arguments)] // the C signature of the standard
 #[no_mangle]
 pub extern "C" fn fmi3InstantiateScheduledExecution(
     _instance_name: *const c_char,
@@ -235,6 +237,7 @@ pub extern "C" fn fmi3InstantiateScheduledExecution(
 
 /// `fmi3FreeInstance`: closes the Step stream and frees the instance.
 #[allow(unsafe_code)] // #[no_mangle], and Box::from_raw of the pointer fmi3InstantiateCoSimulation made.
+#[allow(clippy::not_unsafe_ptr_arg_deref)] // the C API cannot be `unsafe fn`; the SAFETY note holds
 #[no_mangle]
 pub extern "C" fn fmi3FreeInstance(instance: *mut c_void) {
     if !instance.is_null() {
@@ -493,6 +496,7 @@ macro_rules! unsupported {
     ($($name:ident($($arg:ident: $ty:ty),*);)*) => {$(
         #[doc = concat!("`", stringify!($name), "`: not offered by this FMU (fmi3Error).")]
         #[allow(unsafe_code)] // #[no_mangle]: the importer looks the C name up.
+        #[allow(clippy::too_many_arguments)] // the C signature of the standard
         #[no_mangle]
         pub extern "C" fn $name(instance: *mut c_void, $($arg: $ty),*) -> c_int {
             $(let _ = $arg;)*
@@ -555,6 +559,7 @@ pub extern "C" fn fmi3EnterStepMode(instance: *mut c_void) -> c_int {
 /// or the local law). A reply later than `step_timeout`, or none, gives zero torque, `fault_code` 8 and
 /// `fmi3Warning`: the master is never blocked longer than the timeout.
 #[allow(unsafe_code)] // #[no_mangle]: the importer looks the C name up.
+#[allow(clippy::too_many_arguments)] // the C signature of the standard
 #[no_mangle]
 pub extern "C" fn fmi3DoStep(
     instance: *mut c_void,

@@ -13,7 +13,7 @@
 //! | [`vars`] | the variable table (value references, types, start values) |
 //! | [`description`] | `modelDescription.xml` from the table |
 //! | [`model`] | the instance in safe Rust: get/set, initialisation, `doStep` |
-//! | `ffi` | the FMI 3.0 C functions (the only `unsafe` of the crate, item by item) |
+//! | [`ffi`] | the FMI 3.0 C functions (the only `unsafe` of the crate, item by item) |
 //!
 //! `make fmu` builds the FMU (`target/fmu/dsas-assist.fmu`): this crate's `cdylib` as
 //! `binaries/x86_64-linux/dsas_assist.so` and the committed `fmu/modelDescription.xml`.
@@ -21,6 +21,6 @@
 #![warn(missing_docs)]
 
 pub mod description;
-mod ffi;
+pub mod ffi;
 pub mod model;
 pub mod vars;

@@ -1,7 +1,6 @@
 //! The FMU's instance in safe Rust: its variables, initialisation (connect and resolve the gain set, or
 //! load it from a file) and `doStep` (one law evaluation). The C API of [`crate::ffi`] only forwards here.
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use dsas_client::remote::{Remote, RemoteConfig};
@@ -337,7 +336,6 @@ impl Instance {
             cfg.auth_token = (!p.token.is_empty()).then(|| p.token.clone());
             cfg.step_timeout = timeout("step_timeout", p.step_timeout)?;
             cfg.connect_timeout = timeout("connect_timeout", p.connect_timeout)?;
-            cfg.tls_ca = None::<PathBuf>;
             let mut remote = Remote::new(cfg).map_err(|e| param("server_url", e.to_string()))?;
             let g = if p.gain_set_id.is_empty() {
                 let problem: Problem = serde_json::from_str(&p.problem_json)
@@ -412,6 +410,7 @@ fn outputs_of(out: &LawOutput, outages: i32) -> Outputs {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::PathBuf;
 
     #[test]
     fn start_values_and_the_variable_checks() {

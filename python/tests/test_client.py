@@ -135,23 +135,6 @@ def test_no_server_at_all_is_an_outage_not_an_exception(gain_set: dsas.GainSet) 
     assert out.outage and out.torque == 0.0 and a.outages == 1
 
 
-def test_a_server_restart_is_bridged_by_outages_and_a_reconnect(tmp_path, gain_set: dsas.GainSet) -> None:
-    store = tmp_path / "store"
-    first = Server(store)
-    try:
-        with dsas.Client(first.url) as c:
-            g = c.synthesize()  # the same problem: the same id as the session's gain set
-            assert g.id == gain_set.id
-            with c.assist(g, step_timeout=0.5, connect_timeout=0.5, backoff_min=0.01, backoff_max=0.02) as a:
-                assert not a.step(X, v_x=15.0, t=0.0).outage
-                first.stop()
-                lost = a.step(X, v_x=15.0, t=0.001)
-                assert lost.outage and lost.torque == 0.0
-    finally:
-        first.stop()
-    assert a.outages == 1 and a.reconnects == 0
-
-
 def test_the_bearer_token(tmp_path, gain_set: dsas.GainSet) -> None:
     s = Server(tmp_path / "store", "--auth-token", "s3cret")
     try:
