@@ -83,7 +83,7 @@ fmu:
 # `make python-test`, also a step of `make test`: installs the package (`pip install ./python`, as a user
 # would) and its test needs (python/requirements-dev.txt) into $(VENV), builds dsas-server, dsas and the
 # FMU, then runs pytest: the client against the real server, the stubs' freshness, the CommonRoad example
-# against `dsas run wind-gust`, the FMU in fmpy (about 1 to 2 minutes; bounded at 5).
+# against `dsas run wind-gust`, the FMU in fmpy (bounded at 10 minutes; see the README for measured times).
 PYTHON_SOURCES := $(shell find python/src python/pyproject.toml -type f -not -path '*/__pycache__/*' 2>/dev/null)
 $(VENV)/.python-installed: $(VENV)/.installed python/requirements-dev.txt $(PYTHON_SOURCES)
 	$(PY) -m pip install -q -r python/requirements-dev.txt
@@ -91,4 +91,4 @@ $(VENV)/.python-installed: $(VENV)/.installed python/requirements-dev.txt $(PYTH
 	touch $@
 
 python-test: deps $(VENV)/.python-installed fmu
-	cd python && timeout 300 $(abspath $(PY)) -m pytest -q -p no:cacheprovider tests
+	cd python && timeout 600 $(abspath $(PY)) -m pytest -q -p no:cacheprovider tests

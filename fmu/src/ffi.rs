@@ -287,7 +287,9 @@ pub extern "C" fn fmi3ExitInitializationMode(instance: *mut c_void) -> c_int {
 #[allow(unsafe_code)] // #[no_mangle]: the importer looks the C name up.
 #[no_mangle]
 pub extern "C" fn fmi3EnterEventMode(instance: *mut c_void) -> c_int {
-    call(instance, |fmu| fmu.error("no event mode (hasEventMode = false)"))
+    call(instance, |fmu| {
+        fmu.error("no event mode (hasEventMode = false)")
+    })
 }
 
 /// `fmi3Terminate`.
@@ -586,7 +588,9 @@ pub extern "C" fn fmi3DoStep(
                 fmu.log(
                     WARNING,
                     "logStatusWarning",
-                    &format!("t = {current_communication_point}: no reply in time, zero torque: {why}"),
+                    &format!(
+                        "t = {current_communication_point}: no reply in time, zero torque: {why}"
+                    ),
                 );
                 WARNING
             }

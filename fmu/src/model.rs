@@ -324,7 +324,10 @@ impl Instance {
         let p = &self.params;
         let controller: Box<dyn Controller> = if p.local {
             if p.gain_set_file.is_empty() {
-                return Err(param("gain_set_file", "the local mode needs a gain-set JSON file"));
+                return Err(param(
+                    "gain_set_file",
+                    "the local mode needs a gain-set JSON file",
+                ));
             }
             let text = std::fs::read_to_string(&p.gain_set_file)
                 .map_err(|e| param("gain_set_file", format!("{}: {e}", p.gain_set_file)))?;
@@ -440,7 +443,8 @@ mod tests {
                 ..
             })
         ));
-        m.set_string(vr::GAIN_SET_FILE, "/nonexistent/g.json").unwrap();
+        m.set_string(vr::GAIN_SET_FILE, "/nonexistent/g.json")
+            .unwrap();
         assert!(m.initialize().is_err());
     }
 
@@ -449,7 +453,11 @@ mod tests {
         let g = GainSet {
             id: "ab".repeat(32),
             problem: Problem::default(),
-            gains: dsas_control::gainset::Matrix::from_fn(8, 6, |_, j| if j == 3 { -10.0 } else { 0.0 }),
+            gains: dsas_control::gainset::Matrix::from_fn(
+                8,
+                6,
+                |_, j| if j == 3 { -10.0 } else { 0.0 },
+            ),
             lyapunov_p: dsas_control::gainset::Matrix::from_fn(6, 6, |i, j| {
                 if i == j {
                     1.0
@@ -464,18 +472,23 @@ mod tests {
         std::fs::write(&path, serde_json::to_string(&g).unwrap()).unwrap();
         let mut m = Instance::new();
         m.set_bool(vr::LOCAL, true).unwrap();
-        m.set_string(vr::GAIN_SET_FILE, path.to_str().unwrap()).unwrap();
+        m.set_string(vr::GAIN_SET_FILE, path.to_str().unwrap())
+            .unwrap();
         m.initialize().unwrap();
         assert!(m.set_bool(vr::LOCAL, false).is_err(), "fixed after init");
         m.set_f64(vr::STATE + 3, 0.5).unwrap();
         assert_eq!(m.do_step(0.0), Ok(StepReport::Ok));
         let want = LocalController::new(&g)
-            .step(0, 0.0, &LawInput {
-                state: [0.0, 0.0, 0.0, 0.5, 0.0, 0.0],
-                v_x: 15.0,
-                driver_torque: 0.0,
-                driver_state: 1.0,
-            })
+            .step(
+                0,
+                0.0,
+                &LawInput {
+                    state: [0.0, 0.0, 0.0, 0.5, 0.0, 0.0],
+                    v_x: 15.0,
+                    driver_torque: 0.0,
+                    driver_state: 1.0,
+                },
+            )
             .unwrap();
         assert_eq!(m.outputs.assist_torque, want.assist_torque);
         assert!((m.outputs.u - -5.0).abs() < 1e-12 && m.outputs.fault_code == 0);

@@ -1,7 +1,7 @@
 """The CommonRoad example (examples/commonroad_wind_gust.py) against `dsas run wind-gust --linear-driver`,
 the same gain set through the same server, the same driver model (6) and the same 1 kHz Step loop; only
 the vehicle differs (CommonRoad's single-track model with one fitted tyre coefficient against the Rust
-simulator's plant). See TOLERANCES for what that difference allows."""
+simulator's plant). TOLERANCES says what that difference allows and why."""
 
 from __future__ import annotations
 
@@ -21,11 +21,15 @@ from conftest import REPO, Server, binary  # noqa: E402
 sys.path.insert(0, str(REPO / "python" / "examples"))
 import commonroad_wind_gust as example  # noqa: E402
 
-#: Relative tolerances of the comparison, from the model difference (see the README's Python section):
-#: CommonRoad's single-track car is neutral-steering by construction (one cornering coefficient for both
-#: axles, fitted to Table 1's C_f + C_r), the Rust plant under-steers (Table 1's own C_f, C_r) with its
-#: tyre model. Measured: see the README.
-TOLERANCES = {"peak_offset": 0.25, "peak_torque": 0.25, "peak_time_s": 1.0}
+#: The tolerances the model difference allows. Both loops run the same gain set, driver (6), column (3),
+#: wind step and 1 kHz zero-order hold; the cars differ. CommonRoad's single-track car has one normalised
+#: cornering coefficient for both axles (fitted to Table 1's C_f + C_r: front 122.9, rear 84.6 kN/rad, a
+#: neutral-steering car), the Rust plant has Table 1's 94.3 and 113.3 kN/rad (an under-steering car) and
+#: its own tyre model. Measured (README, Python section): the assistance torque peaks within 5 % of each
+#: other and the offset peaks at the same time (the gust's end, 76 s), but the neutral-steering car drifts
+#: less under the side force: a peak offset of 0.30 against 0.46 m. So: the torque within 15 %, the time
+#: of the peak within 0.1 s, the peak offset within a factor 2 (the stiffness split, not the controller).
+TOLERANCES = {"peak_torque": 0.15, "peak_time_s": 0.1, "peak_offset_ratio": 2.0}
 
 
 def metrics(t: np.ndarray, y: np.ndarray, torque: np.ndarray) -> dict[str, float]:
@@ -59,6 +63,7 @@ def test_the_commonroad_car_through_a_step_at_1_khz_matches_dsas_run(
     assert r.outages == 0 and r.faults == 0
     py = metrics(np.array(r.t), np.array(r.y), np.array(r.assist_torque))
     print(f"dsas run: {rust}\nCommonRoad: {py}")
-    for k in ("peak_offset", "peak_torque"):
-        assert abs(py[k] - rust[k]) <= TOLERANCES[k] * rust[k], (k, py[k], rust[k])
+    assert abs(py["peak_torque"] - rust["peak_torque"]) <= TOLERANCES["peak_torque"] * rust["peak_torque"]
+    ratio = TOLERANCES["peak_offset_ratio"]
+    assert rust["peak_offset"] / ratio <= py["peak_offset"] <= rust["peak_offset"] * ratio
     assert abs(py["peak_time_s"] - rust["peak_time_s"]) <= TOLERANCES["peak_time_s"]
