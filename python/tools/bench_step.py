@@ -74,17 +74,14 @@ def fmu_do_step(path: str, n: int, start: dict) -> list[float]:
 
 def rust_client(dsas_bin: str, url: str, n: int) -> float:
     with tempfile.TemporaryDirectory() as tmp:
-        r = subprocess.run(
+        subprocess.run(
             [dsas_bin, "run", "wind-gust", "--server", url, "--duration", str(n / 1000), "--out", tmp]
-            + ["--no-plots", "--quiet", "--json"],
+            + ["--no-plots", "--quiet"],
             check=True,
-            capture_output=True,
-            text=True,
         )
-    j = json.loads(r.stdout)
-    run = j[0] if isinstance(j, list) else j
-    stats = run.get("stats") or run.get("run") or run
-    return stats["wallSeconds"] / stats["steps"]
+        j = json.loads((Path(tmp) / "wind-gust" / "summary.json").read_text())
+    j = j.get("run", j)
+    return j["wall_seconds"] / j["steps"]
 
 
 def main() -> int:
