@@ -5,8 +5,8 @@ use std::time::Duration;
 
 use dsas_client::remote::{Remote, RemoteConfig};
 use dsas_client::sim::controller::{Controller, LocalController};
-use dsas_control::law::Fault;
-use dsas_control::{GainSet, LawInput, LawOutput, Problem};
+use dsas_control::safety::DEFAULT_RAMP_RATE;
+use dsas_control::{GainSet, LawInput, LawOutput, Problem, TorqueRamp};
 
 use crate::vars::{self, vr, Causality, Kind};
 
@@ -39,32 +39,14 @@ fn param(field: &'static str, message: impl Into<String>) -> FmuError {
     }
 }
 
-/// `dsas.v1.FaultCode` values (the `fault_code` output).
+/// `dsas.v1.FaultCode` values of the `fault_code` output: `dsas_control::FaultCode`'s numbers
+/// (`NONE` = 0 when all is well).
 pub mod fault_code {
+    use dsas_control::FaultCode;
     /// No fault.
     pub const NONE: i32 = 0;
-    /// A non-finite input.
-    pub const NON_FINITE_INPUT: i32 = 1;
-    /// An implausible input (e.g. `DS` outside `[0, 1]`).
-    pub const IMPLAUSIBLE_INPUT: i32 = 2;
-    /// A missing input (the server's `state: missing`).
-    pub const MISSING_INPUT: i32 = 3;
-    /// `v_x` outside the gain set's premise range.
-    pub const SPEED_OUTSIDE_PREMISE: i32 = 4;
     /// The client's own: no reply in time.
-    pub const OUTAGE: i32 = 8;
-}
-
-/// The code of a law fault.
-pub fn code_of(f: Fault) -> i32 {
-    match f {
-        Fault::NonFiniteState
-        | Fault::NonFiniteSpeed
-        | Fault::NonFiniteDriverTorque
-        | Fault::NonFiniteDriverState => fault_code::NON_FINITE_INPUT,
-        Fault::SpeedOutOfRange => fault_code::SPEED_OUTSIDE_PREMISE,
-        Fault::DriverStateOutOfRange => fault_code::IMPLAUSIBLE_INPUT,
-    }
+    pub const OUTAGE: i32 = FaultCode::Outage as i32;
 }
 
 /// The parameters (fixed after initialisation).
@@ -149,6 +131,9 @@ pub struct Instance {
     pub outputs: Outputs,
     controller: Option<Box<dyn Controller>>,
     seq: u64,
+    /// The last doStep's communication point, and the ramp of the torque on an outage.
+    last_t: Option<f64>,
+    outage_ramp: TorqueRamp,
 }
 
 impl std::fmt::Debug for Instance {
@@ -201,6 +186,8 @@ impl Instance {
             outputs: Outputs::default(),
             controller: None,
             seq: 0,
+            last_t: None,
+            outage_ramp: TorqueRamp::new(DEFAULT_RAMP_RATE),
         }
     }
 
@@ -356,6 +343,8 @@ impl Instance {
         };
         self.controller = Some(controller);
         self.seq = 0;
+        self.last_t = None;
+        self.outage_ramp = TorqueRamp::new(DEFAULT_RAMP_RATE);
         Ok(())
     }
 
@@ -372,17 +361,24 @@ impl Instance {
             v_x: i[6],
             driver_torque: i[7],
             driver_state: i[8],
+            curvature: i[9],
         };
         let seq = self.seq;
         self.seq += 1;
         let outages = self.outputs.outages;
+        // The step since the last doStep, for the outage ramp (the safety stage ramps its own faults).
+        let dt = self.last_t.map_or(0.0, |t0| (t - t0).clamp(0.0, 0.1));
+        self.last_t = Some(t);
         match c.step(seq, t, &input) {
             Ok(out) => {
-                self.outputs = outputs_of(&out, outages);
+                let (torque, _) = self.outage_ramp.follow(out.assist_torque, dt);
+                self.outputs = outputs_of(&out, torque, outages);
                 Ok(StepReport::Ok)
             }
             Err(e) => {
+                // No reply in time: the torque ramps to zero as the safety stage's does on a fault.
                 self.outputs = Outputs {
+                    assist_torque: self.outage_ramp.fall(dt),
                     fault_code: fault_code::OUTAGE,
                     outages: outages.saturating_add(1),
                     ..Default::default()
@@ -393,14 +389,12 @@ impl Instance {
     }
 }
 
-fn outputs_of(out: &LawOutput, outages: i32) -> Outputs {
-    let fault = out.fault.map(code_of).unwrap_or(fault_code::NONE);
+/// The outputs of the stage's answer `out`, with the torque `torque` (the stage's, which ramps on its
+/// faults, through the outage ramp).
+fn outputs_of(out: &LawOutput, torque: f64, outages: i32) -> Outputs {
+    let fault = out.fault.map_or(fault_code::NONE, |f| f.code as i32);
     Outputs {
-        assist_torque: if fault == fault_code::NONE {
-            out.assist_torque
-        } else {
-            0.0
-        },
+        assist_torque: torque,
         u: out.u,
         u_sat: out.u_sat,
         mu: out.mu,
@@ -487,16 +481,25 @@ mod tests {
                     v_x: 15.0,
                     driver_torque: 0.0,
                     driver_state: 1.0,
+                    curvature: 0.0,
                 },
             )
             .unwrap();
         assert_eq!(m.outputs.assist_torque, want.assist_torque);
         assert!((m.outputs.u - -5.0).abs() < 1e-12 && m.outputs.fault_code == 0);
-        m.set_f64(vr::V_X, 100.0).unwrap();
+        // 30 m/s: plausible, outside the premise range. The safety stage's fault, and its ramp: the torque
+        // moves towards 0 by 50 N m/s x 1 ms.
+        m.set_f64(vr::V_X, 30.0).unwrap();
+        let before = m.outputs.assist_torque;
         m.do_step(0.001).unwrap();
         assert_eq!(
-            (m.outputs.assist_torque, m.outputs.fault_code),
-            (0.0, fault_code::SPEED_OUTSIDE_PREMISE)
+            m.outputs.fault_code,
+            dsas_control::FaultCode::SpeedOutsidePremise as i32
+        );
+        assert!(
+            (m.outputs.assist_torque.abs() - (before.abs() - 0.05)).abs() < 1e-12,
+            "{before} -> {}",
+            m.outputs.assist_torque
         );
         let _ = std::fs::remove_dir_all(dir);
     }

@@ -77,24 +77,36 @@ def test_step_equals_the_law_written_from_the_paper(client: dsas.Client, gain_se
     assert cases[-1] and out.saturated, "the last case saturates (|u| > u_max)"
 
 
-def test_bad_samples_get_zero_torque_and_a_fault_code(client: dsas.Client, gain_set: dsas.GainSet) -> None:
+def test_bad_samples_get_a_fault_code_and_a_ramp_to_zero(client: dsas.Client, gain_set: dsas.GainSet) -> None:
+    """The server's safety stage: every bad sample is a machine-readable fault naming the field, and the
+    torque ramps to 0 (50 N m/s) from the last one answered, never a step."""
     with client.assist(gain_set, step_timeout=5.0) as a:
-        nan = a.step([math.nan, 0, 0, 0, 0, 0], v_x=15.0, t=0.0)
-        fast = a.step(X, v_x=60.0, t=0.001)
-        drowsy = a.step(X, v_x=15.0, driver_state=1.5, t=0.002)
-        missing = a.step({"v_y": 0.0, "r": 0.0}, v_x=15.0, t=0.003)
-        good = a.step(X, v_x=15.0, t=0.004)
-        assert a.faults == 4 and a.outages == 0
-    assert (nan.torque, nan.fault_code) == (0.0, dsas.FaultCode.NON_FINITE_INPUT)
-    assert (fast.torque, fast.fault_code) == (0.0, dsas.FaultCode.SPEED_OUTSIDE_PREMISE)
-    assert drowsy.torque == 0.0 and drowsy.fault_code == dsas.FaultCode.IMPLAUSIBLE_INPUT
-    assert missing.torque == 0.0 and missing.fault_code != dsas.FaultCode.NONE
-    assert good.fault_code == dsas.FaultCode.NONE and good.torque != 0.0
+        good = a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0, t=0.0)
+        fast = a.step(X, v_x=60.0, driver_torque=0.0, driver_state=1.0, t=0.001)
+        drowsy = a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.5, t=0.002)
+        missing = a.step({"v_y": 0.0, "r": 0.0}, v_x=15.0, driver_torque=0.0, driver_state=1.0, t=0.003)
+        no_ds = a.step(X, v_x=15.0, driver_torque=0.0, driver_state=None, t=0.004)
+        nan = a.step([math.nan, 0, 0, 0, 0, 0], v_x=15.0, driver_torque=0.0, driver_state=1.0, t=0.005)
+        back = a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0, t=0.006)
+        assert a.faults == 5 and a.outages == 0
+    assert good.fault_code == dsas.FaultCode.NONE and abs(good.torque) > 0.5 and not good.ramping
+    assert (fast.fault_code, fast.fault_field) == (dsas.FaultCode.SPEED_OUTSIDE_PREMISE, "v_x")
+    assert (drowsy.fault_code, drowsy.fault_field) == (dsas.FaultCode.IMPLAUSIBLE_INPUT, "driver_state")
+    assert (missing.fault_code, missing.fault_field) == (dsas.FaultCode.MISSING_INPUT, "state.psi_l")
+    assert (no_ds.fault_code, no_ds.fault_field) == (dsas.FaultCode.MISSING_INPUT, "driver_state")
+    assert (nan.fault_code, nan.fault_field) == (dsas.FaultCode.NON_FINITE_INPUT, "state.v_y")
+    # Each faulty sample 1 ms later moves the torque 50 N m/s x 1 ms towards 0, never a step; after the
+    # fault the torque returns towards the law's at the same rate.
+    faulty = [fast, drowsy, missing, no_ds, nan]
+    for k, o in enumerate(faulty, start=1):
+        assert o.ramping and math.isclose(abs(o.torque), abs(good.torque) - 0.05 * k, abs_tol=1e-9), (k, o)
+    assert back.fault_code == dsas.FaultCode.NONE and back.ramping
+    assert math.isclose(abs(back.torque), abs(nan.torque) + 0.05, abs_tol=1e-9)
 
 
 def test_unknown_gain_set_on_a_stream_raises_not_found(client: dsas.Client) -> None:
     with client.assist("cd" * 32) as a, pytest.raises(dsas.NotFound):
-        a.step(X, v_x=15.0)
+        a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
 
 
 class _Silent(shared_control_pb2_grpc.SharedControlServicer):
@@ -116,7 +128,7 @@ def test_a_silent_server_gives_zero_torque_and_counted_outages_in_time(gain_set:
             gain_set, step_timeout=0.05, connect_timeout=0.05, backoff_min=0.05, backoff_max=0.1
         ) as a:
             t0 = time.monotonic()
-            outs = [a.step(X, v_x=15.0, t=0.001 * k) for k in range(5)]
+            outs = [a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0, t=0.001 * k) for k in range(5)]
             elapsed = time.monotonic() - t0
         assert all(o.torque == 0.0 and o.outage and o.fault_code == dsas.FaultCode.OUTAGE for o in outs)
         assert a.outages == 5 and a.first_outage is not None
@@ -131,7 +143,7 @@ def test_no_server_at_all_is_an_outage_not_an_exception(gain_set: dsas.GainSet) 
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     with dsas.Client(f"http://127.0.0.1:{port}") as c, c.assist(gain_set, step_timeout=0.05, connect_timeout=0.2) as a:
-        out = a.step(X, v_x=15.0)
+        out = a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
     assert out.outage and out.torque == 0.0 and a.outages == 1
 
 
@@ -170,10 +182,13 @@ def test_step_request_carries_every_field(gain_set: dsas.GainSet) -> None:
     try:
         with dsas.Client(f"http://127.0.0.1:{port}") as c, c.assist(gain_set) as a:
             a.step(X, v_x=15.0, driver_torque=0.5, driver_state=0.75, t=1.0)
-            a.step(X, v_x=16.0, t=1.001)
+            a.step(X, v_x=16.0, driver_torque=None, driver_state=0.5, curvature=0.002, t=1.001)
     finally:
         srv.stop(0)
     assert [r.seq for r in seen] == [0, 1]
     assert seen[0].gain_set_id == gain_set.id and seen[1].gain_set_id == ""
     assert (seen[0].v_x, seen[0].driver_torque, seen[0].driver_state, seen[0].t) == (15.0, 0.5, 0.75, 1.0)
     assert seen[0].state.y_l == X[3] and seen[0].state.delta_dot == X[5]
+    # Absent stays absent (proto3 optional): no default is invented for a missing measurement.
+    assert not seen[0].HasField("curvature") and seen[1].curvature == 0.002
+    assert not seen[1].HasField("driver_torque") and seen[1].HasField("driver_state")

@@ -47,32 +47,23 @@ class FaultCode(enum.IntEnum):
     OUTAGE = 8
 
 
-# The server's fault texts (the `fault` field) as codes, for a server that sends no `fault_code`.
-_FAULT_TEXT = {
-    "state: non-finite value": FaultCode.NON_FINITE_INPUT,
-    "v_x: non-finite value": FaultCode.NON_FINITE_INPUT,
-    "driver_torque: non-finite value": FaultCode.NON_FINITE_INPUT,
-    "driver_state: non-finite value": FaultCode.NON_FINITE_INPUT,
-    "t: non-finite value": FaultCode.NON_FINITE_INPUT,
-    "v_x: outside the premise range of the gain set": FaultCode.SPEED_OUTSIDE_PREMISE,
-    "driver_state: outside [0, 1]": FaultCode.IMPLAUSIBLE_INPUT,
-    "state: missing": FaultCode.MISSING_INPUT,
-}
+#: Torque rate of the ramp to zero on an outage (and back), N m/s: the Rust client's and the server's
+#: default (``dsas_control::safety::DEFAULT_RAMP_RATE``).
+RAMP_RATE_NM_PER_S = 50.0
+#: The longest time step one sample advances the ramp, s (``MAX_RAMP_STEP_S``).
+MAX_RAMP_STEP_S = 0.1
 
 
 def _fault_code(r: pb.StepResponse) -> FaultCode:
-    if not r.fault:
-        return FaultCode.NONE
-    if r.fault.startswith("gain_set_id"):
-        return FaultCode.GAIN_SET_MISMATCH
-    return _FAULT_TEXT.get(r.fault, FaultCode.IMPLAUSIBLE_INPUT)
+    return FaultCode(r.fault_code) if r.fault_code in FaultCode._value2member_map_ else FaultCode.IMPLAUSIBLE_INPUT
 
 
 @dataclass(frozen=True)
 class StepOutput:
-    """The reply to one sample. ``torque`` is the assistance torque ``T_c = mu(theta_d) sat(u)`` (N m) to
-    apply; on a fault or an outage it is 0 (``fault``/``fault_code`` say why, ``outage`` is True when the
-    server did not answer in time)."""
+    """The reply to one sample. ``torque`` is the assistance torque (N m) to apply: ``T_c = T_ff +
+    mu(theta_d) sat(u)`` when all is well; on a fault (the server's safety stage) or an outage (no reply
+    in time) it ramps to 0 at 50 N m/s, never a step (``fault``/``fault_code``/``fault_field`` say why,
+    ``ramping`` is True while it moves, ``outage`` when the server did not answer)."""
 
     seq: int
     t: float
@@ -87,16 +78,22 @@ class StepOutput:
     in_invariant_set: bool
     fault: str
     fault_code: FaultCode
+    fault_field: str
+    ramping: bool
+    #: The feedforward part of ``torque`` (8c), N m (0 on a straight road).
+    feedforward: float
+    #: The curvature is beyond the gain set's ``kappa_max(v_x)``: the certificate does not cover it.
+    beyond_curvature_bound: bool
     outage: bool
     #: Wall time of the round trip, s.
     latency_s: float
 
     @classmethod
-    def from_proto(cls, r: pb.StepResponse, t: float, latency_s: float) -> "StepOutput":
+    def from_proto(cls, r: pb.StepResponse, t: float, torque: float, ramping: bool, latency_s: float) -> "StepOutput":
         return cls(
             seq=r.seq,
             t=t,
-            torque=r.assist_torque,
+            torque=torque,
             u=r.u,
             u_sat=r.u_sat,
             saturated=r.saturated,
@@ -107,16 +104,20 @@ class StepOutput:
             in_invariant_set=r.in_invariant_set,
             fault=r.fault,
             fault_code=_fault_code(r),
+            fault_field=r.fault_field,
+            ramping=ramping or r.ramping,
+            feedforward=r.feedforward,
+            beyond_curvature_bound=r.beyond_curvature_bound,
             outage=False,
             latency_s=latency_s,
         )
 
     @classmethod
-    def outage_of(cls, seq: int, t: float, why: str, latency_s: float) -> "StepOutput":
+    def outage_of(cls, seq: int, t: float, torque: float, why: str, latency_s: float) -> "StepOutput":
         return cls(
             seq=seq,
             t=t,
-            torque=0.0,
+            torque=torque,
             u=0.0,
             u_sat=0.0,
             saturated=False,
@@ -127,6 +128,10 @@ class StepOutput:
             in_invariant_set=False,
             fault=why,
             fault_code=FaultCode.OUTAGE,
+            fault_field="",
+            ramping=torque != 0.0,
+            feedforward=0.0,
+            beyond_curvature_bound=False,
             outage=True,
             latency_s=latency_s,
         )
@@ -187,20 +192,21 @@ class _Stream:
 
 
 def _state_message(state: Any) -> pb.VehicleState:
-    """``state`` (a sequence of 6 floats in :data:`STATE_FIELDS` order, or a mapping by name) as the
-    message. Every field is sent; a missing entry (None) is sent as NaN, which the server reports as a
-    non-finite input fault."""
+    """``state`` (a sequence of 6 values in :data:`STATE_FIELDS` order, or a mapping by name) as the
+    message. A missing entry (None, or absent from the mapping) is not sent: the server answers it with a
+    ``MISSING_INPUT`` fault naming the field, never a silent 0."""
     if isinstance(state, Mapping):
         values = [state.get(k) for k in STATE_FIELDS]
     else:
         values = list(state)
         if len(values) != 6:
             raise ValueError(f"state: 6 values expected ({', '.join(STATE_FIELDS)}), got {len(values)}")
-    return pb.VehicleState(**{k: (math.nan if v is None else float(v)) for k, v in zip(STATE_FIELDS, values)})
+    return pb.VehicleState(**{k: float(v) for k, v in zip(STATE_FIELDS, values) if v is not None})
 
 
-def _f(v: float | None) -> float:
-    return math.nan if v is None else float(v)
+def _present(**fields: float | None) -> dict[str, float]:
+    """The measurements that are present (None: absent, the server's ``MISSING_INPUT``)."""
+    return {k: float(v) for k, v in fields.items() if v is not None}
 
 
 class Assist:
@@ -233,7 +239,13 @@ class Assist:
         self._streams_opened = 0
         self._seq = 0
         self._t0 = time.monotonic()
-        #: Samples that got no answer in time (zero torque applied).
+        # The outage ramp (the Rust client's TorqueRamp): the torque last applied, whether it is ramping,
+        # and the time of the last sample.
+        self._torque = 0.0
+        self._engaged = False
+        self._last_t: float | None = None
+        self._dt = 0.0
+        #: Samples that got no answer in time (the torque ramped towards zero).
         self.outages = 0
         #: Samples the server answered with a fault.
         self.faults = 0
@@ -266,16 +278,18 @@ class Assist:
         self,
         state: Any,
         *,
-        v_x: float,
-        driver_torque: float = 0.0,
-        driver_state: float = 1.0,
+        v_x: float | None,
+        driver_torque: float | None,
+        driver_state: float | None,
         curvature: float | None = None,
         t: float | None = None,
     ) -> StepOutput:
         """One sample: ``state`` ``[v_y, r, psi_l, y_l, delta, delta_dot]`` (or a mapping by name),
         longitudinal speed ``v_x`` (m/s), measured driver torque (N m), driver-state monitor output in
-        [0, 1], road ``curvature`` (1/m, > 0 left; None = straight; sent once the server's contract has the
-        field) and the sample time ``t`` (s; default: seconds since the session opened). Never raises for
+        [0, 1] (all required: None sends the field absent, which the server answers with a
+        ``MISSING_INPUT`` fault, never a default), road ``curvature`` (1/m, > 0 left, the mean over the
+        look-ahead window; None = a straight road) and the sample time ``t`` (s; default: seconds since
+        the session opened). Never raises for
         the server's absence (see the module's fail-safe); raises :class:`DsasError` when the stream cannot
         be opened for a reason waiting cannot cure (``NOT_FOUND`` gain set, ``INVALID_ARGUMENT``,
         ``UNAUTHENTICATED``)."""
@@ -287,11 +301,11 @@ class Assist:
             seq=seq,
             t=float(t),
             state=_state_message(state),
-            v_x=_f(v_x),
-            driver_torque=_f(driver_torque),
-            driver_state=_f(driver_state),
+            **_present(v_x=v_x, driver_torque=driver_torque, driver_state=driver_state, curvature=curvature),
         )
-        _ = curvature  # the current contract has no curvature field yet
+        dt = 0.0 if self._last_t is None else min(max(float(t) - self._last_t, 0.0), MAX_RAMP_STEP_S)
+        self._last_t = float(t)
+        self._dt = dt
         started = time.perf_counter()
         if self._stream is None:
             now = time.monotonic()
@@ -323,7 +337,8 @@ class Assist:
         if r.seq != seq:
             self._lost("out of order")
             return self._outage(seq, t, f"{self._client.url}: reply for seq {r.seq} to seq {seq}", started)
-        out = StepOutput.from_proto(r, t, time.perf_counter() - started)
+        torque, ramping = self._follow(r.assist_torque, self._dt)
+        out = StepOutput.from_proto(r, t, torque, ramping, time.perf_counter() - started)
         if out.fault:
             self.faults += 1
         return out
@@ -332,4 +347,23 @@ class Assist:
         self.outages += 1
         if self.first_outage is None:
             self.first_outage = f"t = {t:.3f} s: {why}"
-        return StepOutput.outage_of(seq, t, why, time.perf_counter() - started)
+        return StepOutput.outage_of(seq, t, self._fall(self._dt), why, time.perf_counter() - started)
+
+    def _fall(self, dt: float) -> float:
+        """The outage ramp: towards 0 by at most ``RAMP_RATE_NM_PER_S * dt``."""
+        step = RAMP_RATE_NM_PER_S * dt
+        self._torque = 0.0 if abs(self._torque) <= step else self._torque - math.copysign(step, self._torque)
+        self._engaged = True
+        return self._torque
+
+    def _follow(self, target: float, dt: float) -> tuple[float, bool]:
+        """After an outage, towards the server's torque at the same rate until it meets it; then the
+        server's torque unchanged."""
+        if self._engaged:
+            step = RAMP_RATE_NM_PER_S * dt
+            if abs(target - self._torque) > step:
+                self._torque += math.copysign(step, target - self._torque)
+                return self._torque, True
+            self._engaged = False
+        self._torque = target
+        return target, False

@@ -30,20 +30,24 @@ class Vertex(_message.Message):
     def __init__(self, index: _Optional[int] = ..., speed_mps: _Optional[float] = ..., inverse_speed_s_per_m: _Optional[float] = ..., mu: _Optional[float] = ...) -> None: ...
 
 class TauTrial(_message.Message):
-    __slots__ = ("tau_1", "wind_capacity_n", "capacity_status", "gamma", "gamma_status", "verified")
+    __slots__ = ("tau_1", "wind_capacity_n", "capacity_status", "gamma", "gamma_status", "verified", "jerk_capacity_mps3", "speed_change_capacity")
     TAU_1_FIELD_NUMBER: _ClassVar[int]
     WIND_CAPACITY_N_FIELD_NUMBER: _ClassVar[int]
     CAPACITY_STATUS_FIELD_NUMBER: _ClassVar[int]
     GAMMA_FIELD_NUMBER: _ClassVar[int]
     GAMMA_STATUS_FIELD_NUMBER: _ClassVar[int]
     VERIFIED_FIELD_NUMBER: _ClassVar[int]
+    JERK_CAPACITY_MPS3_FIELD_NUMBER: _ClassVar[int]
+    SPEED_CHANGE_CAPACITY_FIELD_NUMBER: _ClassVar[int]
     tau_1: float
     wind_capacity_n: float
     capacity_status: str
     gamma: float
     gamma_status: str
     verified: bool
-    def __init__(self, tau_1: _Optional[float] = ..., wind_capacity_n: _Optional[float] = ..., capacity_status: _Optional[str] = ..., gamma: _Optional[float] = ..., gamma_status: _Optional[str] = ..., verified: _Optional[bool] = ...) -> None: ...
+    jerk_capacity_mps3: float
+    speed_change_capacity: float
+    def __init__(self, tau_1: _Optional[float] = ..., wind_capacity_n: _Optional[float] = ..., capacity_status: _Optional[str] = ..., gamma: _Optional[float] = ..., gamma_status: _Optional[str] = ..., verified: _Optional[bool] = ..., jerk_capacity_mps3: _Optional[float] = ..., speed_change_capacity: _Optional[float] = ...) -> None: ...
 
 class SolverStats(_message.Message):
     __slots__ = ("solver", "status", "iterations", "solve_seconds", "setup_seconds", "total_seconds", "problems_solved", "trials")
@@ -66,7 +70,7 @@ class SolverStats(_message.Message):
     def __init__(self, solver: _Optional[str] = ..., status: _Optional[str] = ..., iterations: _Optional[int] = ..., solve_seconds: _Optional[float] = ..., setup_seconds: _Optional[float] = ..., total_seconds: _Optional[float] = ..., problems_solved: _Optional[int] = ..., trials: _Optional[_Iterable[_Union[TauTrial, _Mapping]]] = ...) -> None: ...
 
 class Verification(_message.Message):
-    __slots__ = ("lmi_margin", "x_min_eigenvalue", "input_bound_17", "polyhedron_18", "decay_19", "output_20", "psi_21", "max_h_x_h", "closed_loop_max_real_eigenvalue", "grid_points", "passed", "failures")
+    __slots__ = ("lmi_margin", "x_min_eigenvalue", "input_bound_17", "polyhedron_18", "decay_19", "output_20", "psi_21", "max_h_x_h", "closed_loop_max_real_eigenvalue", "grid_points", "passed", "failures", "gain_consistency_22")
     LMI_MARGIN_FIELD_NUMBER: _ClassVar[int]
     X_MIN_EIGENVALUE_FIELD_NUMBER: _ClassVar[int]
     INPUT_BOUND_17_FIELD_NUMBER: _ClassVar[int]
@@ -79,6 +83,7 @@ class Verification(_message.Message):
     GRID_POINTS_FIELD_NUMBER: _ClassVar[int]
     PASSED_FIELD_NUMBER: _ClassVar[int]
     FAILURES_FIELD_NUMBER: _ClassVar[int]
+    GAIN_CONSISTENCY_22_FIELD_NUMBER: _ClassVar[int]
     lmi_margin: float
     x_min_eigenvalue: float
     input_bound_17: float
@@ -91,10 +96,11 @@ class Verification(_message.Message):
     grid_points: int
     passed: bool
     failures: _containers.RepeatedScalarFieldContainer[str]
-    def __init__(self, lmi_margin: _Optional[float] = ..., x_min_eigenvalue: _Optional[float] = ..., input_bound_17: _Optional[float] = ..., polyhedron_18: _Optional[float] = ..., decay_19: _Optional[float] = ..., output_20: _Optional[float] = ..., psi_21: _Optional[float] = ..., max_h_x_h: _Optional[float] = ..., closed_loop_max_real_eigenvalue: _Optional[float] = ..., grid_points: _Optional[int] = ..., passed: _Optional[bool] = ..., failures: _Optional[_Iterable[str]] = ...) -> None: ...
+    gain_consistency_22: float
+    def __init__(self, lmi_margin: _Optional[float] = ..., x_min_eigenvalue: _Optional[float] = ..., input_bound_17: _Optional[float] = ..., polyhedron_18: _Optional[float] = ..., decay_19: _Optional[float] = ..., output_20: _Optional[float] = ..., psi_21: _Optional[float] = ..., max_h_x_h: _Optional[float] = ..., closed_loop_max_real_eigenvalue: _Optional[float] = ..., grid_points: _Optional[int] = ..., passed: _Optional[bool] = ..., failures: _Optional[_Iterable[str]] = ..., gain_consistency_22: _Optional[float] = ...) -> None: ...
 
 class CertificateData(_message.Message):
-    __slots__ = ("x", "s", "v", "w", "x21", "x22", "x23", "x31", "x32", "x33", "tau2", "gamma")
+    __slots__ = ("x", "s", "v", "w", "x21", "x22", "x23", "x31", "x32", "x33", "tau2", "gamma", "tau2_channels")
     X_FIELD_NUMBER: _ClassVar[int]
     S_FIELD_NUMBER: _ClassVar[int]
     V_FIELD_NUMBER: _ClassVar[int]
@@ -107,6 +113,7 @@ class CertificateData(_message.Message):
     X33_FIELD_NUMBER: _ClassVar[int]
     TAU2_FIELD_NUMBER: _ClassVar[int]
     GAMMA_FIELD_NUMBER: _ClassVar[int]
+    TAU2_CHANNELS_FIELD_NUMBER: _ClassVar[int]
     x: Matrix
     s: _containers.RepeatedScalarFieldContainer[float]
     v: Matrix
@@ -119,7 +126,8 @@ class CertificateData(_message.Message):
     x33: _containers.RepeatedScalarFieldContainer[float]
     tau2: float
     gamma: float
-    def __init__(self, x: _Optional[_Union[Matrix, _Mapping]] = ..., s: _Optional[_Iterable[float]] = ..., v: _Optional[_Union[Matrix, _Mapping]] = ..., w: _Optional[_Union[Matrix, _Mapping]] = ..., x21: _Optional[_Union[Matrix, _Mapping]] = ..., x22: _Optional[_Iterable[float]] = ..., x23: _Optional[_Iterable[float]] = ..., x31: _Optional[_Union[Matrix, _Mapping]] = ..., x32: _Optional[_Iterable[float]] = ..., x33: _Optional[_Iterable[float]] = ..., tau2: _Optional[float] = ..., gamma: _Optional[float] = ...) -> None: ...
+    tau2_channels: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, x: _Optional[_Union[Matrix, _Mapping]] = ..., s: _Optional[_Iterable[float]] = ..., v: _Optional[_Union[Matrix, _Mapping]] = ..., w: _Optional[_Union[Matrix, _Mapping]] = ..., x21: _Optional[_Union[Matrix, _Mapping]] = ..., x22: _Optional[_Iterable[float]] = ..., x23: _Optional[_Iterable[float]] = ..., x31: _Optional[_Union[Matrix, _Mapping]] = ..., x32: _Optional[_Iterable[float]] = ..., x33: _Optional[_Iterable[float]] = ..., tau2: _Optional[float] = ..., gamma: _Optional[float] = ..., tau2_channels: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class PremiseRanges(_message.Message):
     __slots__ = ("speed_min_mps", "speed_max_mps", "inverse_speed_min", "inverse_speed_max", "mu_lo", "mu_hi")
@@ -138,7 +146,7 @@ class PremiseRanges(_message.Message):
     def __init__(self, speed_min_mps: _Optional[float] = ..., speed_max_mps: _Optional[float] = ..., inverse_speed_min: _Optional[float] = ..., inverse_speed_max: _Optional[float] = ..., mu_lo: _Optional[float] = ..., mu_hi: _Optional[float] = ...) -> None: ...
 
 class GainSet(_message.Message):
-    __slots__ = ("id", "algorithm_version", "problem", "premises", "vertices", "performance_output", "constraint_rows", "gains", "lyapunov_p", "gamma", "output_bound", "tau1", "tau2", "wind_bound_n", "wind_bound_source", "wind_capacity_n", "verification", "solver", "certificate")
+    __slots__ = ("id", "algorithm_version", "problem", "premises", "vertices", "performance_output", "constraint_rows", "gains", "lyapunov_p", "gamma", "output_bound", "tau1", "tau2", "wind_bound_n", "wind_bound_source", "wind_capacity_n", "verification", "solver", "certificate", "lateral_accel_max_mps2", "feedforward_budget_nm", "feedback_input_budget_nm", "lateral_jerk_bound_mps3", "lateral_jerk_bound_source", "lateral_jerk_capacity_mps3", "speed_change_bound", "speed_change_capacity")
     ID_FIELD_NUMBER: _ClassVar[int]
     ALGORITHM_VERSION_FIELD_NUMBER: _ClassVar[int]
     PROBLEM_FIELD_NUMBER: _ClassVar[int]
@@ -158,6 +166,14 @@ class GainSet(_message.Message):
     VERIFICATION_FIELD_NUMBER: _ClassVar[int]
     SOLVER_FIELD_NUMBER: _ClassVar[int]
     CERTIFICATE_FIELD_NUMBER: _ClassVar[int]
+    LATERAL_ACCEL_MAX_MPS2_FIELD_NUMBER: _ClassVar[int]
+    FEEDFORWARD_BUDGET_NM_FIELD_NUMBER: _ClassVar[int]
+    FEEDBACK_INPUT_BUDGET_NM_FIELD_NUMBER: _ClassVar[int]
+    LATERAL_JERK_BOUND_MPS3_FIELD_NUMBER: _ClassVar[int]
+    LATERAL_JERK_BOUND_SOURCE_FIELD_NUMBER: _ClassVar[int]
+    LATERAL_JERK_CAPACITY_MPS3_FIELD_NUMBER: _ClassVar[int]
+    SPEED_CHANGE_BOUND_FIELD_NUMBER: _ClassVar[int]
+    SPEED_CHANGE_CAPACITY_FIELD_NUMBER: _ClassVar[int]
     id: str
     algorithm_version: str
     problem: _problem_pb2.Problem
@@ -177,4 +193,12 @@ class GainSet(_message.Message):
     verification: Verification
     solver: SolverStats
     certificate: CertificateData
-    def __init__(self, id: _Optional[str] = ..., algorithm_version: _Optional[str] = ..., problem: _Optional[_Union[_problem_pb2.Problem, _Mapping]] = ..., premises: _Optional[_Union[PremiseRanges, _Mapping]] = ..., vertices: _Optional[_Iterable[_Union[Vertex, _Mapping]]] = ..., performance_output: _Optional[_Union[Matrix, _Mapping]] = ..., constraint_rows: _Optional[_Union[Matrix, _Mapping]] = ..., gains: _Optional[_Union[Matrix, _Mapping]] = ..., lyapunov_p: _Optional[_Union[Matrix, _Mapping]] = ..., gamma: _Optional[float] = ..., output_bound: _Optional[float] = ..., tau1: _Optional[float] = ..., tau2: _Optional[float] = ..., wind_bound_n: _Optional[float] = ..., wind_bound_source: _Optional[str] = ..., wind_capacity_n: _Optional[float] = ..., verification: _Optional[_Union[Verification, _Mapping]] = ..., solver: _Optional[_Union[SolverStats, _Mapping]] = ..., certificate: _Optional[_Union[CertificateData, _Mapping]] = ...) -> None: ...
+    lateral_accel_max_mps2: float
+    feedforward_budget_nm: float
+    feedback_input_budget_nm: float
+    lateral_jerk_bound_mps3: float
+    lateral_jerk_bound_source: str
+    lateral_jerk_capacity_mps3: float
+    speed_change_bound: float
+    speed_change_capacity: float
+    def __init__(self, id: _Optional[str] = ..., algorithm_version: _Optional[str] = ..., problem: _Optional[_Union[_problem_pb2.Problem, _Mapping]] = ..., premises: _Optional[_Union[PremiseRanges, _Mapping]] = ..., vertices: _Optional[_Iterable[_Union[Vertex, _Mapping]]] = ..., performance_output: _Optional[_Union[Matrix, _Mapping]] = ..., constraint_rows: _Optional[_Union[Matrix, _Mapping]] = ..., gains: _Optional[_Union[Matrix, _Mapping]] = ..., lyapunov_p: _Optional[_Union[Matrix, _Mapping]] = ..., gamma: _Optional[float] = ..., output_bound: _Optional[float] = ..., tau1: _Optional[float] = ..., tau2: _Optional[float] = ..., wind_bound_n: _Optional[float] = ..., wind_bound_source: _Optional[str] = ..., wind_capacity_n: _Optional[float] = ..., verification: _Optional[_Union[Verification, _Mapping]] = ..., solver: _Optional[_Union[SolverStats, _Mapping]] = ..., certificate: _Optional[_Union[CertificateData, _Mapping]] = ..., lateral_accel_max_mps2: _Optional[float] = ..., feedforward_budget_nm: _Optional[float] = ..., feedback_input_budget_nm: _Optional[float] = ..., lateral_jerk_bound_mps3: _Optional[float] = ..., lateral_jerk_bound_source: _Optional[str] = ..., lateral_jerk_capacity_mps3: _Optional[float] = ..., speed_change_bound: _Optional[float] = ..., speed_change_capacity: _Optional[float] = ...) -> None: ...

@@ -83,7 +83,7 @@ class StateConstraints(_message.Message):
     def __init__(self, y_front_m: _Optional[float] = ..., yaw_rate_rad_s: _Optional[float] = ..., heading_error_rad: _Optional[float] = ..., steering_rate_rad_s: _Optional[float] = ...) -> None: ...
 
 class DesignSpec(_message.Message):
-    __slots__ = ("speed_min_mps", "speed_max_mps", "mu_lo", "mu_hi", "u_max_nm", "wind_bound_n", "disturbance_level", "constraints", "tau_1_candidates", "lmi_margin", "state_scaling", "weighting")
+    __slots__ = ("speed_min_mps", "speed_max_mps", "mu_lo", "mu_hi", "u_max_nm", "wind_bound_n", "disturbance_level", "constraints", "tau_1_candidates", "lmi_margin", "state_scaling", "weighting", "lateral_accel_max_mps2", "lateral_jerk_bound_mps3", "longitudinal_accel_max_mps2")
     SPEED_MIN_MPS_FIELD_NUMBER: _ClassVar[int]
     SPEED_MAX_MPS_FIELD_NUMBER: _ClassVar[int]
     MU_LO_FIELD_NUMBER: _ClassVar[int]
@@ -96,6 +96,9 @@ class DesignSpec(_message.Message):
     LMI_MARGIN_FIELD_NUMBER: _ClassVar[int]
     STATE_SCALING_FIELD_NUMBER: _ClassVar[int]
     WEIGHTING_FIELD_NUMBER: _ClassVar[int]
+    LATERAL_ACCEL_MAX_MPS2_FIELD_NUMBER: _ClassVar[int]
+    LATERAL_JERK_BOUND_MPS3_FIELD_NUMBER: _ClassVar[int]
+    LONGITUDINAL_ACCEL_MAX_MPS2_FIELD_NUMBER: _ClassVar[int]
     speed_min_mps: float
     speed_max_mps: float
     mu_lo: float
@@ -108,7 +111,10 @@ class DesignSpec(_message.Message):
     lmi_margin: float
     state_scaling: _containers.RepeatedScalarFieldContainer[float]
     weighting: WeightingParams
-    def __init__(self, speed_min_mps: _Optional[float] = ..., speed_max_mps: _Optional[float] = ..., mu_lo: _Optional[float] = ..., mu_hi: _Optional[float] = ..., u_max_nm: _Optional[float] = ..., wind_bound_n: _Optional[float] = ..., disturbance_level: _Optional[float] = ..., constraints: _Optional[_Union[StateConstraints, _Mapping]] = ..., tau_1_candidates: _Optional[_Iterable[float]] = ..., lmi_margin: _Optional[float] = ..., state_scaling: _Optional[_Iterable[float]] = ..., weighting: _Optional[_Union[WeightingParams, _Mapping]] = ...) -> None: ...
+    lateral_accel_max_mps2: float
+    lateral_jerk_bound_mps3: float
+    longitudinal_accel_max_mps2: float
+    def __init__(self, speed_min_mps: _Optional[float] = ..., speed_max_mps: _Optional[float] = ..., mu_lo: _Optional[float] = ..., mu_hi: _Optional[float] = ..., u_max_nm: _Optional[float] = ..., wind_bound_n: _Optional[float] = ..., disturbance_level: _Optional[float] = ..., constraints: _Optional[_Union[StateConstraints, _Mapping]] = ..., tau_1_candidates: _Optional[_Iterable[float]] = ..., lmi_margin: _Optional[float] = ..., state_scaling: _Optional[_Iterable[float]] = ..., weighting: _Optional[_Union[WeightingParams, _Mapping]] = ..., lateral_accel_max_mps2: _Optional[float] = ..., lateral_jerk_bound_mps3: _Optional[float] = ..., longitudinal_accel_max_mps2: _Optional[float] = ...) -> None: ...
 
 class Problem(_message.Message):
     __slots__ = ("vehicle", "driver", "design")

@@ -1,12 +1,34 @@
 from dsas.v1 import gain_set_pb2 as _gain_set_pb2
 from dsas.v1 import problem_pb2 as _problem_pb2
 from google.protobuf.internal import containers as _containers
+from google.protobuf.internal import enum_type_wrapper as _enum_type_wrapper
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
 from collections.abc import Iterable as _Iterable, Mapping as _Mapping
 from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
+
+class FaultCode(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    FAULT_CODE_NONE: _ClassVar[FaultCode]
+    FAULT_CODE_NON_FINITE_INPUT: _ClassVar[FaultCode]
+    FAULT_CODE_IMPLAUSIBLE_INPUT: _ClassVar[FaultCode]
+    FAULT_CODE_MISSING_INPUT: _ClassVar[FaultCode]
+    FAULT_CODE_SPEED_OUTSIDE_PREMISE: _ClassVar[FaultCode]
+    FAULT_CODE_NON_FINITE_OUTPUT: _ClassVar[FaultCode]
+    FAULT_CODE_STALE_SAMPLE: _ClassVar[FaultCode]
+    FAULT_CODE_GAIN_SET_MISMATCH: _ClassVar[FaultCode]
+    FAULT_CODE_OUTAGE: _ClassVar[FaultCode]
+FAULT_CODE_NONE: FaultCode
+FAULT_CODE_NON_FINITE_INPUT: FaultCode
+FAULT_CODE_IMPLAUSIBLE_INPUT: FaultCode
+FAULT_CODE_MISSING_INPUT: FaultCode
+FAULT_CODE_SPEED_OUTSIDE_PREMISE: FaultCode
+FAULT_CODE_NON_FINITE_OUTPUT: FaultCode
+FAULT_CODE_STALE_SAMPLE: FaultCode
+FAULT_CODE_GAIN_SET_MISMATCH: FaultCode
+FAULT_CODE_OUTAGE: FaultCode
 
 class SynthesizeRequest(_message.Message):
     __slots__ = ("vehicle", "driver", "design")
@@ -33,8 +55,12 @@ class GetGainSetRequest(_message.Message):
     def __init__(self, id: _Optional[str] = ...) -> None: ...
 
 class ListGainSetsRequest(_message.Message):
-    __slots__ = ()
-    def __init__(self) -> None: ...
+    __slots__ = ("page_size", "page_token")
+    PAGE_SIZE_FIELD_NUMBER: _ClassVar[int]
+    PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
+    page_size: int
+    page_token: str
+    def __init__(self, page_size: _Optional[int] = ..., page_token: _Optional[str] = ...) -> None: ...
 
 class GainSetSummary(_message.Message):
     __slots__ = ("id", "algorithm_version", "gamma", "output_bound", "tau1", "wind_bound_n", "wind_bound_source", "wind_capacity_n", "speed_min_mps", "speed_max_mps", "payload_bytes")
@@ -71,12 +97,14 @@ class StoreFault(_message.Message):
     def __init__(self, key: _Optional[str] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class ListGainSetsResponse(_message.Message):
-    __slots__ = ("gain_sets", "faults")
+    __slots__ = ("gain_sets", "faults", "next_page_token")
     GAIN_SETS_FIELD_NUMBER: _ClassVar[int]
     FAULTS_FIELD_NUMBER: _ClassVar[int]
+    NEXT_PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
     gain_sets: _containers.RepeatedCompositeFieldContainer[GainSetSummary]
     faults: _containers.RepeatedCompositeFieldContainer[StoreFault]
-    def __init__(self, gain_sets: _Optional[_Iterable[_Union[GainSetSummary, _Mapping]]] = ..., faults: _Optional[_Iterable[_Union[StoreFault, _Mapping]]] = ...) -> None: ...
+    next_page_token: str
+    def __init__(self, gain_sets: _Optional[_Iterable[_Union[GainSetSummary, _Mapping]]] = ..., faults: _Optional[_Iterable[_Union[StoreFault, _Mapping]]] = ..., next_page_token: _Optional[str] = ...) -> None: ...
 
 class VehicleState(_message.Message):
     __slots__ = ("v_y", "r", "psi_l", "y_l", "delta", "delta_dot")
@@ -95,7 +123,7 @@ class VehicleState(_message.Message):
     def __init__(self, v_y: _Optional[float] = ..., r: _Optional[float] = ..., psi_l: _Optional[float] = ..., y_l: _Optional[float] = ..., delta: _Optional[float] = ..., delta_dot: _Optional[float] = ...) -> None: ...
 
 class StepRequest(_message.Message):
-    __slots__ = ("gain_set_id", "seq", "t", "state", "v_x", "driver_torque", "driver_state")
+    __slots__ = ("gain_set_id", "seq", "t", "state", "v_x", "driver_torque", "driver_state", "curvature")
     GAIN_SET_ID_FIELD_NUMBER: _ClassVar[int]
     SEQ_FIELD_NUMBER: _ClassVar[int]
     T_FIELD_NUMBER: _ClassVar[int]
@@ -103,6 +131,7 @@ class StepRequest(_message.Message):
     V_X_FIELD_NUMBER: _ClassVar[int]
     DRIVER_TORQUE_FIELD_NUMBER: _ClassVar[int]
     DRIVER_STATE_FIELD_NUMBER: _ClassVar[int]
+    CURVATURE_FIELD_NUMBER: _ClassVar[int]
     gain_set_id: str
     seq: int
     t: float
@@ -110,10 +139,11 @@ class StepRequest(_message.Message):
     v_x: float
     driver_torque: float
     driver_state: float
-    def __init__(self, gain_set_id: _Optional[str] = ..., seq: _Optional[int] = ..., t: _Optional[float] = ..., state: _Optional[_Union[VehicleState, _Mapping]] = ..., v_x: _Optional[float] = ..., driver_torque: _Optional[float] = ..., driver_state: _Optional[float] = ...) -> None: ...
+    curvature: float
+    def __init__(self, gain_set_id: _Optional[str] = ..., seq: _Optional[int] = ..., t: _Optional[float] = ..., state: _Optional[_Union[VehicleState, _Mapping]] = ..., v_x: _Optional[float] = ..., driver_torque: _Optional[float] = ..., driver_state: _Optional[float] = ..., curvature: _Optional[float] = ...) -> None: ...
 
 class StepResponse(_message.Message):
-    __slots__ = ("seq", "assist_torque", "u", "u_sat", "saturated", "mu", "theta_d", "memberships", "lyapunov", "in_invariant_set", "fault")
+    __slots__ = ("seq", "assist_torque", "u", "u_sat", "saturated", "mu", "theta_d", "memberships", "lyapunov", "in_invariant_set", "fault", "fault_code", "fault_field", "ramping", "feedforward", "beyond_curvature_bound")
     SEQ_FIELD_NUMBER: _ClassVar[int]
     ASSIST_TORQUE_FIELD_NUMBER: _ClassVar[int]
     U_FIELD_NUMBER: _ClassVar[int]
@@ -125,6 +155,11 @@ class StepResponse(_message.Message):
     LYAPUNOV_FIELD_NUMBER: _ClassVar[int]
     IN_INVARIANT_SET_FIELD_NUMBER: _ClassVar[int]
     FAULT_FIELD_NUMBER: _ClassVar[int]
+    FAULT_CODE_FIELD_NUMBER: _ClassVar[int]
+    FAULT_FIELD_FIELD_NUMBER: _ClassVar[int]
+    RAMPING_FIELD_NUMBER: _ClassVar[int]
+    FEEDFORWARD_FIELD_NUMBER: _ClassVar[int]
+    BEYOND_CURVATURE_BOUND_FIELD_NUMBER: _ClassVar[int]
     seq: int
     assist_torque: float
     u: float
@@ -136,4 +171,9 @@ class StepResponse(_message.Message):
     lyapunov: float
     in_invariant_set: bool
     fault: str
-    def __init__(self, seq: _Optional[int] = ..., assist_torque: _Optional[float] = ..., u: _Optional[float] = ..., u_sat: _Optional[float] = ..., saturated: _Optional[bool] = ..., mu: _Optional[float] = ..., theta_d: _Optional[float] = ..., memberships: _Optional[_Iterable[float]] = ..., lyapunov: _Optional[float] = ..., in_invariant_set: _Optional[bool] = ..., fault: _Optional[str] = ...) -> None: ...
+    fault_code: FaultCode
+    fault_field: str
+    ramping: bool
+    feedforward: float
+    beyond_curvature_bound: bool
+    def __init__(self, seq: _Optional[int] = ..., assist_torque: _Optional[float] = ..., u: _Optional[float] = ..., u_sat: _Optional[float] = ..., saturated: _Optional[bool] = ..., mu: _Optional[float] = ..., theta_d: _Optional[float] = ..., memberships: _Optional[_Iterable[float]] = ..., lyapunov: _Optional[float] = ..., in_invariant_set: _Optional[bool] = ..., fault: _Optional[str] = ..., fault_code: _Optional[_Union[FaultCode, str]] = ..., fault_field: _Optional[str] = ..., ramping: _Optional[bool] = ..., feedforward: _Optional[float] = ..., beyond_curvature_bound: _Optional[bool] = ...) -> None: ...

@@ -76,7 +76,7 @@ class SharedControlServicer:
         raise NotImplementedError('Method not implemented!')
 
     def ListGainSets(self, request, context):
-        """Summaries of every stored gain set (and the records that failed verification).
+        """Summaries of the stored gain sets (and the records that failed verification), one page at a time.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -84,7 +84,7 @@ class SharedControlServicer:
 
     def Step(self, request_iterator, context):
         """The control law, one response per request, in order. The first request must carry gain_set_id.
-        A bad sample never ends the stream: it gets assist_torque = 0 and a non-empty `fault`.
+        A bad sample never ends the stream: it gets a fault (code, field, text) and a torque on its ramp to 0.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
