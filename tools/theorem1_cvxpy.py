@@ -27,7 +27,9 @@ import argparse
 import copy
 import json
 import math
+import os
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -571,6 +573,48 @@ def verify(model: Model, tau1: float, mode: str, f: float, cert: dict, jerk: flo
     }
 
 
+def certificate_of_gain_set(g: dict) -> dict:
+    """The certificate of a dsas gain set (the JSON of `dsas synth --json`, original coordinates) in the
+    form :func:`verify` takes: the multipliers in channel order (wind, then the curve channels)."""
+    c = g["certificate"]
+
+    def mat(m: dict) -> np.ndarray:
+        return np.array(m["data"], dtype=float).reshape(m["rows"], m["cols"])
+
+    rows = {k: mat(c[k]) for k in ("v", "w", "x21", "x31")}
+    one = lambda xs: [np.array([[float(x)]]) for x in xs]  # noqa: E731
+    return {
+        "X": mat(c["x"]),
+        "t": [float(c["tau2"]), *map(float, c.get("tau2Channels", []))],
+        "S": one(c["s"]),
+        "V": [rows["v"][i:i + 1] for i in range(R_RULES)],
+        "W": [rows["w"][i:i + 1] for i in range(R_RULES)],
+        "X21": [rows["x21"][i:i + 1] for i in range(R_RULES)],
+        "X22": one(c["x22"]),
+        "X23": one(c["x23"]),
+        "X31": [rows["x31"][i:i + 1] for i in range(R_RULES)],
+        "X32": one(c["x32"]),
+        "X33": one(c["x33"]),
+        "gamma": float(c["gamma"]),
+    }
+
+
+def run_verify_gain_set(path: str) -> dict:
+    """This script's verification (its own model, every LMI of the full problem) of a dsas gain set's
+    certificate at the gain set's own bounds."""
+    with open(path, encoding="utf-8") as fh:
+        g = json.load(fh)
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as fh:
+        json.dump(g["problem"], fh)
+    model = Model(load_problem(fh.name))
+    os.unlink(fh.name)
+    r = verify(model, float(g["tau1"]), "gamma", float(g["windBoundN"]), certificate_of_gain_set(g),
+               float(g.get("lateralJerkBoundMps3", 0.0)), float(g.get("speedChangeBound", 0.0)))
+    r.pop("_K", None)
+    r.update({"gainSetId": g["id"], "tau1": g["tau1"], "gamma": g["gamma"]})
+    return r
+
+
 # ---------------------------------------------------------------------------------------------------------
 # Commands
 # ---------------------------------------------------------------------------------------------------------
@@ -768,6 +812,8 @@ def main(argv=None) -> int:
         sp.add_argument("--jerk", type=float, default=0.0, help="lateral jerk bound, m/s^3 (curves)")
         sp.add_argument("--speed-change", type=float, default=0.0,
                         help="speed-change bound |dv_x/dt a_y|, m^2/s^4 (curves)")
+    vg = sub.add_parser("verify-gain-set", help="verify a dsas gain set's certificate with this model")
+    vg.add_argument("--gain-set", required=True, help="the JSON of `dsas synth --json`")
     s = sub.add_parser("synth", help="whole tau_1 / wind-bound search")
     s.add_argument("--problem", required=True)
     for sp in (g, c, s):
@@ -775,6 +821,11 @@ def main(argv=None) -> int:
                         help="diagnostics only: override a Clarabel setting (e.g. tol_feas=1e-10); "
                              "default: Clarabel's own defaults")
     a = ap.parse_args(argv)
+    if a.cmd == "verify-gain-set":
+        out = run_verify_gain_set(a.gain_set)
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+        return 0 if out["verified"] else 1
     for kv in a.solver_opt:
         k, _, v = kv.partition("=")
         SOLVER_OPTS[k] = json.loads(v) if v not in ("True", "False") else v == "True"

@@ -138,13 +138,55 @@ fn default_design_matches_cvxpy() {
     compare("default", Problem::default());
 }
 
+/// The curve design's certificate, synthesised here, passes the cvxpy script's own verification (its
+/// own model built from the physical equations, the equilibrium solved numerically, its own channel
+/// bases, every LMI of the full problem re-assembled at every vertex of the speed triangle), and a
+/// certificate spoiled on purpose (`X` doubled) does not. This is the independent check of the curve
+/// certificate while the two solvers' optima disagree (below).
+#[test]
+fn the_curve_certificate_passes_the_independent_verification() {
+    let mut p = Problem::default();
+    p.design.lateral_accel_max_mps2 = 1.25;
+    p.design.tau_1_candidates = vec![0.5];
+    let g = synthesize(&p).unwrap_or_else(|e| panic!("curves: {e}"));
+    assert!(g.lateral_jerk_bound_mps3 > 0.0 && g.speed_change_bound > 0.0);
+    let dir = tempfile::tempdir().unwrap();
+    let check = |g: &dsas_control::GainSet| {
+        let file = dir.path().join("gain-set.json");
+        std::fs::write(&file, serde_json::to_string(g).unwrap()).unwrap();
+        let out = Command::new(python())
+            .arg(root().join("tools/theorem1_cvxpy.py"))
+            .args(["verify-gain-set", "--gain-set"])
+            .arg(&file)
+            .output()
+            .expect("run the cvxpy reference");
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+        assert_eq!(out.status.success(), v["verified"] == true, "{v}");
+        v
+    };
+    let v = check(&g);
+    println!("curves: the script's verification of the Rust certificate: {v}");
+    assert_eq!(v["verified"], true, "{v}");
+    let mut spoiled = g.clone();
+    spoiled
+        .certificate
+        .x
+        .data
+        .iter_mut()
+        .for_each(|x| *x *= 2.0);
+    let v = check(&spoiled);
+    assert_eq!(v["verified"], false, "a doubled X must fail: {v}");
+}
+
 /// The curve design: the budget split, the shrunk constraints, the jerk and speed-change channels.
 /// Ignored: the two formulations disagree (measured 2026-12-16 at tau_1 = 0.5: wind capacity Rust
 /// 75.234 N, cvxpy 74.927 N (AlmostSolved); gamma at 35.74 N and 0.0467 m/s^3 Rust 1.9402e-2, cvxpy
-/// 1.9884e-2, cvxpy tight 1.9870e-2), each verified by its own checks, which share its own model of the
-/// curve channels; which side is wrong is not found yet. Run it with `--ignored`.
+/// 1.9884e-2, cvxpy tight 1.9870e-2). The Rust certificate passes the script's verification
+/// (`the_curve_certificate_passes_the_independent_verification`), so the script's solver stops short of
+/// the optimum of its full problem on this design (AlmostSolved); not resolved. Run it with `--ignored`.
 #[test]
-#[ignore = "the Rust and cvxpy curve formulations disagree (2.4 % in gamma): open, see the doc comment"]
+#[ignore = "the cvxpy solve stops 2.4 % above a certificate its own verification accepts: open, see the doc comment"]
 fn curve_design_matches_cvxpy() {
     let mut p = Problem::default();
     p.design.lateral_accel_max_mps2 = 1.25;
