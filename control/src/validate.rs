@@ -93,34 +93,41 @@ pub const PLAUSIBLE_RANGES: &[(&str, f64, f64, &str)] = &[
     ("design.u_max_nm", 0.1, 200.0, "N m"),
 ];
 
+/// The [`PLAUSIBLE_RANGES`] fields of a problem, written once for shared (`&`) and mutable (`&mut`)
+/// access: `Some(reference)`, or `None` for a field without one.
+macro_rules! plausible_field {
+    ($p:expr, $field:expr, $($borrow:tt)*) => {
+        match $field {
+            "vehicle.mass_kg" => $($borrow)* $p.vehicle.mass_kg,
+            "vehicle.front_axle_distance_m" => $($borrow)* $p.vehicle.front_axle_distance_m,
+            "vehicle.rear_axle_distance_m" => $($borrow)* $p.vehicle.rear_axle_distance_m,
+            "vehicle.wind_arm_m" => $($borrow)* $p.vehicle.wind_arm_m,
+            "vehicle.look_ahead_m" => $($borrow)* $p.vehicle.look_ahead_m,
+            "vehicle.tire_contact_length_m" => $($borrow)* $p.vehicle.tire_contact_length_m,
+            "vehicle.yaw_inertia_kg_m2" => $($borrow)* $p.vehicle.yaw_inertia_kg_m2,
+            "vehicle.steering_inertia_kg_m2" => $($borrow)* $p.vehicle.steering_inertia_kg_m2,
+            "vehicle.steering_ratio" => $($borrow)* $p.vehicle.steering_ratio,
+            "vehicle.steering_damping_nms_per_rad" => $($borrow)* $p.vehicle.steering_damping_nms_per_rad,
+            "vehicle.front_cornering_stiffness_n_per_rad" => $($borrow)* $p.vehicle.front_cornering_stiffness_n_per_rad,
+            "vehicle.rear_cornering_stiffness_n_per_rad" => $($borrow)* $p.vehicle.rear_cornering_stiffness_n_per_rad,
+            "vehicle.drag_coefficient_x" => $($borrow)* $p.vehicle.drag_coefficient_x,
+            "vehicle.drag_coefficient_y" => $($borrow)* $p.vehicle.drag_coefficient_y,
+            "vehicle.time_to_tangent_s" => $($borrow)* $p.vehicle.time_to_tangent_s,
+            "vehicle.preview_time_s" => $($borrow)* $p.vehicle.preview_time_s,
+            "driver.k_d1_nm_per_rad" => $($borrow)* $p.driver.k_d1_nm_per_rad,
+            "driver.k_d2_nm_per_rad" => $($borrow)* $p.driver.k_d2_nm_per_rad,
+            "driver.max_torque_nm" => $($borrow)* $p.driver.max_torque_nm,
+            "design.speed_min_mps" => $($borrow)* $p.design.speed_min_mps,
+            "design.speed_max_mps" => $($borrow)* $p.design.speed_max_mps,
+            "design.u_max_nm" => $($borrow)* $p.design.u_max_nm,
+            _ => None?,
+        }
+    };
+}
+
 /// The value of the [`PLAUSIBLE_RANGES`] field `field` in `p`.
 fn plausible_value(p: &Problem, field: &str) -> Option<f64> {
-    let (v, d, s) = (&p.vehicle, &p.driver, &p.design);
-    Some(match field {
-        "vehicle.mass_kg" => v.mass_kg,
-        "vehicle.front_axle_distance_m" => v.front_axle_distance_m,
-        "vehicle.rear_axle_distance_m" => v.rear_axle_distance_m,
-        "vehicle.wind_arm_m" => v.wind_arm_m,
-        "vehicle.look_ahead_m" => v.look_ahead_m,
-        "vehicle.tire_contact_length_m" => v.tire_contact_length_m,
-        "vehicle.yaw_inertia_kg_m2" => v.yaw_inertia_kg_m2,
-        "vehicle.steering_inertia_kg_m2" => v.steering_inertia_kg_m2,
-        "vehicle.steering_ratio" => v.steering_ratio,
-        "vehicle.steering_damping_nms_per_rad" => v.steering_damping_nms_per_rad,
-        "vehicle.front_cornering_stiffness_n_per_rad" => v.front_cornering_stiffness_n_per_rad,
-        "vehicle.rear_cornering_stiffness_n_per_rad" => v.rear_cornering_stiffness_n_per_rad,
-        "vehicle.drag_coefficient_x" => v.drag_coefficient_x,
-        "vehicle.drag_coefficient_y" => v.drag_coefficient_y,
-        "vehicle.time_to_tangent_s" => v.time_to_tangent_s,
-        "vehicle.preview_time_s" => v.preview_time_s,
-        "driver.k_d1_nm_per_rad" => d.k_d1_nm_per_rad,
-        "driver.k_d2_nm_per_rad" => d.k_d2_nm_per_rad,
-        "driver.max_torque_nm" => d.max_torque_nm,
-        "design.speed_min_mps" => s.speed_min_mps,
-        "design.speed_max_mps" => s.speed_max_mps,
-        "design.u_max_nm" => s.u_max_nm,
-        _ => return None,
-    })
+    Some(*plausible_field!(p, field, &))
 }
 
 /// Check the [`PLAUSIBLE_RANGES`] (the error names the field, the range and the value).
@@ -393,38 +400,9 @@ mod tests {
         );
     }
 
-    /// The value of the [`PLAUSIBLE_RANGES`] field `field` in `p`, mutable.
-    fn field_mut<'a>(p: &'a mut Problem, field: &str) -> &'a mut f64 {
-        let (v, d, s) = (&mut p.vehicle, &mut p.driver, &mut p.design);
-        match field {
-            "vehicle.mass_kg" => &mut v.mass_kg,
-            "vehicle.front_axle_distance_m" => &mut v.front_axle_distance_m,
-            "vehicle.rear_axle_distance_m" => &mut v.rear_axle_distance_m,
-            "vehicle.wind_arm_m" => &mut v.wind_arm_m,
-            "vehicle.look_ahead_m" => &mut v.look_ahead_m,
-            "vehicle.tire_contact_length_m" => &mut v.tire_contact_length_m,
-            "vehicle.yaw_inertia_kg_m2" => &mut v.yaw_inertia_kg_m2,
-            "vehicle.steering_inertia_kg_m2" => &mut v.steering_inertia_kg_m2,
-            "vehicle.steering_ratio" => &mut v.steering_ratio,
-            "vehicle.steering_damping_nms_per_rad" => &mut v.steering_damping_nms_per_rad,
-            "vehicle.front_cornering_stiffness_n_per_rad" => {
-                &mut v.front_cornering_stiffness_n_per_rad
-            }
-            "vehicle.rear_cornering_stiffness_n_per_rad" => {
-                &mut v.rear_cornering_stiffness_n_per_rad
-            }
-            "vehicle.drag_coefficient_x" => &mut v.drag_coefficient_x,
-            "vehicle.drag_coefficient_y" => &mut v.drag_coefficient_y,
-            "vehicle.time_to_tangent_s" => &mut v.time_to_tangent_s,
-            "vehicle.preview_time_s" => &mut v.preview_time_s,
-            "driver.k_d1_nm_per_rad" => &mut d.k_d1_nm_per_rad,
-            "driver.k_d2_nm_per_rad" => &mut d.k_d2_nm_per_rad,
-            "driver.max_torque_nm" => &mut d.max_torque_nm,
-            "design.speed_min_mps" => &mut s.speed_min_mps,
-            "design.speed_max_mps" => &mut s.speed_max_mps,
-            "design.u_max_nm" => &mut s.u_max_nm,
-            other => panic!("no field {other}"),
-        }
+    /// The [`PLAUSIBLE_RANGES`] field `field` of `p`, mutable (the same table as [`plausible_value`]).
+    fn field_mut<'a>(p: &'a mut Problem, field: &str) -> Option<&'a mut f64> {
+        Some(plausible_field!(p, field, &mut))
     }
 
     use proptest::prelude::*;
@@ -453,7 +431,7 @@ mod tests {
             let (field, lo, hi, _) = PLAUSIBLE_RANGES[k];
             let mut p = Problem::default();
             let value = if in_range { lo + inside * (hi - lo) } else { x };
-            *field_mut(&mut p, field) = value;
+            *field_mut(&mut p, field).expect("a PLAUSIBLE_RANGES field") = value;
             let r = validate(&p);
             if !(lo..=hi).contains(&value) {
                 match &r {
