@@ -67,6 +67,8 @@ pub mod defaults {
     pub const MAX_STORE_RECORDS: usize = 10_000;
     /// `--max-store-bytes` (about 4.4 kB a gain set: 10 000 of them are 44 MB).
     pub const MAX_STORE_BYTES: u64 = 256 * 1024 * 1024;
+    /// `--memory-trim-secs`: how often freed heap goes back to the kernel after streams ended.
+    pub const MEMORY_TRIM_SECS: f64 = 5.0;
     /// `--fault-ramp-rate`, N m/s (the safety stage's default).
     pub const FAULT_RAMP_RATE: f64 = dsas_control::safety::DEFAULT_RAMP_RATE;
 }
@@ -187,6 +189,11 @@ pub struct Config {
     #[arg(long, env = "DSAS_STRICT_STORE")]
     pub strict_store: bool,
 
+    /// Every this many seconds, if a Step stream or a connection ended since the last time, return the
+    /// freed heap to the kernel (glibc's malloc_trim; 0 = never).
+    #[arg(long, env = "DSAS_MEMORY_TRIM_SECS", default_value_t = defaults::MEMORY_TRIM_SECS)]
+    pub memory_trim_secs: f64,
+
     /// Log format on stderr.
     #[arg(long, env = "DSAS_LOG_FORMAT", value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
@@ -227,6 +234,7 @@ impl Default for Config {
             max_store_records: defaults::MAX_STORE_RECORDS,
             max_store_bytes: defaults::MAX_STORE_BYTES,
             strict_store: false,
+            memory_trim_secs: defaults::MEMORY_TRIM_SECS,
             log_format: LogFormat::Text,
         }
     }
@@ -269,6 +277,11 @@ impl Config {
     /// `--step-idle-timeout-secs`, `None` when off.
     pub fn step_idle_timeout(&self) -> Option<Duration> {
         secs(self.step_idle_timeout_secs)
+    }
+
+    /// `--memory-trim-secs`, `None` when off.
+    pub fn memory_trim(&self) -> Option<Duration> {
+        secs(self.memory_trim_secs)
     }
 
     /// The bearer token: `--auth-token`, or the first line of `--auth-token-file`.
@@ -333,6 +346,7 @@ impl fmt::Debug for Config {
                 &self.first_message_timeout_secs,
             )
             .field("step_idle_timeout_secs", &self.step_idle_timeout_secs)
+            .field("memory_trim_secs", &self.memory_trim_secs)
             .field("max_connections", &self.max_connections)
             .field("max_store_records", &self.max_store_records)
             .field("max_store_bytes", &self.max_store_bytes)

@@ -29,6 +29,7 @@ pub mod auth;
 pub mod config;
 pub mod core;
 pub mod error;
+pub mod memory;
 pub mod metrics;
 pub mod process;
 pub mod service;
@@ -279,6 +280,14 @@ async fn serve_announced(
             let _ = stop.wait_for(|d| *d).await;
         }))
     });
+
+    if let Some(every) = config.memory_trim() {
+        tokio::spawn(memory::trim_after_load(
+            metrics.clone(),
+            every,
+            drain_rx.clone(),
+        ));
+    }
 
     // Open the store off the runtime; SERVING once it is open.
     let (fatal_tx, fatal_rx) = oneshot::channel::<String>();

@@ -112,6 +112,9 @@ pub struct Metrics {
     pub store_records_missing: Gauge,
     pub store_records_damaged: Gauge,
     pub syntheses_cancelled: Counter,
+    /// Step streams and connections ended (not exported: what [`crate::memory`] trims after).
+    pub ends: AtomicU64,
+    pub memory_trims: Counter,
     registry: Registry,
 }
 
@@ -229,6 +232,12 @@ impl Metrics {
             "Syntheses dropped before they started because every caller had left",
             syntheses_cancelled.clone(),
         );
+        let memory_trims = Counter::default();
+        registry.register(
+            "dsas_memory_trims",
+            "Times the freed heap was returned to the kernel after streams or connections ended",
+            memory_trims.clone(),
+        );
         registry.register_with_unit(
             "dsas_step_latency",
             "Server-side time to evaluate one Step message (safety stage and law)",
@@ -253,6 +262,8 @@ impl Metrics {
             store_records_missing,
             store_records_damaged,
             syntheses_cancelled,
+            ends: AtomicU64::new(0),
+            memory_trims,
             registry,
         }
     }

@@ -109,6 +109,9 @@ struct Active {
 impl Drop for Active {
     fn drop(&mut self) {
         self.metrics.active_streams.dec();
+        self.metrics
+            .ends
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     }
 }
 

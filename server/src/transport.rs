@@ -44,6 +44,9 @@ struct ConnGauge(Arc<Metrics>);
 impl Drop for ConnGauge {
     fn drop(&mut self) {
         self.0.connections.dec();
+        self.0
+            .ends
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     }
 }
 

@@ -717,8 +717,8 @@ async fn ten_kills_during_syntheses_lose_nothing_acknowledged() {
     );
 }
 
-/// The soak test: Step streams at 100 Hz on loopback, 0 errors, the server's RSS back near its start
-/// once they close. CI: 200 streams for 10 s. The full run of the issue (1000 streams, 60 s):
+/// The soak test: Step streams at 100 Hz on loopback, 0 errors, the server's RSS back within 10 MB of
+/// its start once they close (within 15 s: the server's memory trim runs every 5 s). CI: 200 streams for 10 s. The full run of the issue (1000 streams, 60 s):
 /// `DSAS_SOAK_STREAMS=1000 DSAS_SOAK_SECS=60 cargo test --release -p dsas-server --test hardening soak`.
 #[test]
 fn soak_step_streams_at_100_hz() {
@@ -824,18 +824,25 @@ fn soak_step_streams_at_100_hz() {
         }
         drop(clients);
         drop(c);
-        // Closed streams give their memory back.
-        tokio::time::sleep(Duration::from_secs(2)).await;
         (errors, answered, rss0, peak)
     });
-    let rss1 = rss(pid);
+    // Closed streams give their memory back: the server returns the freed heap to the kernel at its
+    // next memory trim (`--memory-trim-secs`, 5 s by default). Wait for up to three periods.
+    let closed = Instant::now();
+    let mut rss1 = rss(pid);
+    while rss1 > rss0 + 10_000_000 && closed.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(250));
+        rss1 = rss(pid);
+    }
     let mb = |b: u64| b as f64 / 1e6;
     eprintln!(
         "soak: {streams} streams x {secs} s at 100 Hz: {answered} answers, {errors} errors; \
-         server RSS {:.1} MB before, {:.1} MB peak, {:.1} MB after",
+         server RSS {:.1} MB before, {:.1} MB peak, {:.1} MB {:.1} s after the close ({} memory trims)",
         mb(rss0),
         mb(rss_peak),
-        mb(rss1)
+        mb(rss1),
+        closed.elapsed().as_secs_f64(),
+        server.metric("dsas_memory_trims_total")
     );
     assert_eq!(errors, 0, "{}", server.log_text());
     // The client answers in lockstep (send, wait for the answer, next tick) on a shared machine: ask
