@@ -9,7 +9,10 @@
 # clients send none) onto a consistent-hash ring of replica1..replica3 and takes a replica out when its
 # grpc.health.v1 check fails. Each replica has its own store volume (sled locks its directory: never
 # one volume for two servers); a replica that is replaced comes back under its name, at its place on the
-# ring, with its store. deploy/README.md, "Replicas behind a proxy".
+# ring, with its store. Each replica knows the others (DSAS_PEERS, itself skipped by DSAS_PEER_SELF): a
+# miss is fetched from a peer before it is synthesised, and each synthesis is copied to one peer, so a
+# dead replica's keys are filled, not synthesised again, by their new owner. deploy/README.md, "Replicas
+# behind a proxy".
 #
 # Published on loopback: the proxy's gRPC on DSAS_GRPC_PUBLISH (127.0.0.1:50051) and its /stats,
 # /metrics and /healthz on DSAS_METRICS_PUBLISH (127.0.0.1:9464); each replica's gRPC and metrics on
@@ -25,6 +28,9 @@ x-replica: &replica
     start_period: 5s
   stop_grace_period: 15s
   restart: "no"
+
+x-peers: &peers
+  DSAS_PEERS: http://replica1:50051,http://replica2:50051,http://replica3:50051
 
 x-after-replicas: &after-replicas
   depends_on:
@@ -66,6 +72,9 @@ services:
 
   replica1:
     <<: *replica
+    environment:
+      <<: *peers
+      DSAS_PEER_SELF: replica1:50051
     build:
       context: ..
       dockerfile: deploy/Dockerfile
@@ -80,6 +89,9 @@ services:
       - "${DSAS_REPLICA1_METRICS_PUBLISH:-127.0.0.1:9465}:9464"
   replica2:
     <<: *replica
+    environment:
+      <<: *peers
+      DSAS_PEER_SELF: replica2:50051
     volumes:
       - store2:/var/lib/dsas
     ports:
@@ -87,6 +99,9 @@ services:
       - "${DSAS_REPLICA2_METRICS_PUBLISH:-127.0.0.1:9466}:9464"
   replica3:
     <<: *replica
+    environment:
+      <<: *peers
+      DSAS_PEER_SELF: replica3:50051
     volumes:
       - store3:/var/lib/dsas
     ports:

@@ -68,6 +68,15 @@ pub fn request<T>(msg: T, auth: Option<&AsciiMetadataValue>) -> Request<T> {
     r
 }
 
+/// `req` with the routing key `key` ([`dsas_proto::ROUTING_KEY_HEADER`]), so that a proxy in front of
+/// several replicas sends every call of one gain set to one replica.
+pub fn with_routing_key<T>(mut req: Request<T>, key: &dsas_control::GainSetId) -> Request<T> {
+    let v = AsciiMetadataValue::try_from(key.to_hex()).expect("hex digits are ASCII");
+    req.metadata_mut()
+        .insert(dsas_proto::ROUTING_KEY_HEADER, v);
+    req
+}
+
 /// A connection to `endpoint` (`url`, for errors), within the endpoint's connect timeout.
 pub async fn connect(endpoint: &Endpoint, url: &str) -> Result<Channel, ClientError> {
     endpoint
@@ -121,5 +130,11 @@ mod tests {
         assert!(bearer(Some("caf\u{e9}")).is_err());
         let r = request((), bearer(Some("x")).unwrap().as_ref());
         assert_eq!(r.metadata().get("authorization").unwrap(), "Bearer x");
+        let key = dsas_control::GainSetId::derive("t", b"k");
+        let r = with_routing_key(r, &key);
+        assert_eq!(
+            r.metadata().get("dsas-routing-key").unwrap(),
+            key.to_hex().as_str()
+        );
     }
 }

@@ -5,7 +5,13 @@
 //! Failure: when the stream breaks, a reply is late (`step_timeout`) or the server cannot be reached, the
 //! sample is [`Unavailable`] and the simulator applies `T_c = 0` (driver only). The controller then
 //! reconnects with exponential backoff (wall clock), so a run outlives a server restart; each re-opened
-//! stream is counted in [`Controller::reconnects`].
+//! stream is counted in [`Controller::reconnects`]. A stream refused with `NOT_FOUND` (a replica that
+//! does not hold the gain set, e.g. the new owner of its key after a failover) is answered by calling
+//! `Synthesize` with the problem the controller holds (that replica fills the gain set from a peer or
+//! synthesises it) and opening the stream again at once.
+//!
+//! Every call carries the gain set's routing key (`dsas-routing-key`, [`dsas_proto::routing_key`]), so
+//! that a proxy in front of several replicas sends all of them to the key's replica.
 //!
 //! Every controller owns a current-thread tokio runtime: the simulator is synchronous, and driving the
 //! connection from the simulator's own thread keeps a lockstep round trip free of cross-thread wake-ups.
@@ -13,7 +19,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use dsas_control::{GainSet, LawInput, LawOutput, Problem};
+use dsas_control::{GainSet, GainSetId, LawInput, LawOutput, Problem};
 use dsas_proto::v1 as pb;
 use dsas_proto::v1::shared_control_client::SharedControlClient;
 use tokio::sync::mpsc;
@@ -44,6 +50,9 @@ pub struct RemoteConfig {
     /// First reconnection delay; doubles up to `backoff_max`.
     pub backoff_min: Duration,
     pub backoff_max: Duration,
+    /// The `Synthesize` that answers a Step stream's `NOT_FOUND` (a peer fill takes milliseconds, a
+    /// synthesis tens of seconds).
+    pub resynthesize_timeout: Duration,
 }
 
 impl RemoteConfig {
@@ -57,6 +66,7 @@ impl RemoteConfig {
             step_timeout: Duration::from_secs(1),
             backoff_min: Duration::from_millis(100),
             backoff_max: Duration::from_secs(2),
+            resynthesize_timeout: Duration::from_secs(300),
         }
     }
 }
@@ -139,9 +149,28 @@ impl Remote {
     /// `Synthesize` the gain set of `problem` (the server's cache or a synthesis there). Returns the gain
     /// set (with the server's id) and whether the server had it stored already.
     pub fn synthesize(&mut self, problem: &Problem) -> Result<(GainSet, bool), ClientError> {
+        self.synthesize_within(problem, None)
+    }
+
+    /// [`Self::synthesize`], given up after `timeout` when there is one.
+    fn synthesize_within(
+        &mut self,
+        problem: &Problem,
+        timeout: Option<Duration>,
+    ) -> Result<(GainSet, bool), ClientError> {
         let mut c = self.client()?;
-        let req = self.request(pb::SynthesizeRequest::from(problem));
-        let resp = match self.rt.block_on(c.synthesize(req)) {
+        let req = connect::with_routing_key(
+            self.request(pb::SynthesizeRequest::from(problem)),
+            &dsas_proto::routing_key(problem),
+        );
+        let answer = match timeout {
+            None => self.rt.block_on(c.synthesize(req)),
+            Some(t) => self
+                .rt
+                .block_on(tokio::time::timeout(t, c.synthesize(req)))
+                .unwrap_or_else(|_| Err(Status::deadline_exceeded(format!("no answer within {t:?}")))),
+        };
+        let resp = match answer {
             Ok(r) => r.into_inner(),
             Err(s) => return Err(self.failed(&s)),
         };
@@ -154,7 +183,10 @@ impl Remote {
     /// `GetGainSet` by id.
     pub fn get_gain_set(&mut self, id: &str) -> Result<GainSet, ClientError> {
         let mut c = self.client()?;
-        let req = self.request(pb::GetGainSetRequest { id: id.to_string() });
+        let mut req = self.request(pb::GetGainSetRequest { id: id.to_string() });
+        if let Ok(key) = GainSetId::parse_hex(id) {
+            req = connect::with_routing_key(req, &key);
+        }
         match self.rt.block_on(c.get_gain_set(req)) {
             Ok(r) => decode(&r.into_inner()),
             Err(s) => Err(self.failed(&s)),
@@ -176,6 +208,9 @@ impl Remote {
     pub fn controller(self, g: &GainSet) -> RemoteController {
         RemoteController {
             gain_set_id: g.id.clone(),
+            problem: g.problem.clone(),
+            routing_key: dsas_proto::routing_key(&g.problem),
+            resyntheses: 0,
             remote: self,
             stream: None,
             next_attempt: None,
@@ -211,6 +246,10 @@ struct StepStream {
 pub struct RemoteController {
     remote: Remote,
     gain_set_id: String,
+    /// The gain set's problem: `Synthesize`d again when a replica answers the stream `NOT_FOUND`.
+    problem: Problem,
+    routing_key: GainSetId,
+    resyntheses: u64,
     stream: Option<StepStream>,
     /// While disconnected: not before this instant.
     next_attempt: Option<Instant>,
@@ -228,6 +267,11 @@ impl RemoteController {
 
     pub fn take_latencies(&mut self) -> Vec<u32> {
         self.latencies.take().unwrap_or_default()
+    }
+
+    /// `Synthesize` calls made because a stream was refused with `NOT_FOUND`.
+    pub fn resyntheses(&self) -> u64 {
+        self.resyntheses
     }
 
     fn request(&self, seq: u64, t: f64, input: &LawInput, first: bool) -> pb::StepRequest {
@@ -258,7 +302,10 @@ impl RemoteController {
     ) -> Result<(StepStream, pb::StepResponse), ClientError> {
         let mut client = self.remote.client()?;
         let (tx, rx) = mpsc::channel(4);
-        let req = self.remote.request(ReceiverStream::new(rx));
+        let req = connect::with_routing_key(
+            self.remote.request(ReceiverStream::new(rx)),
+            &self.routing_key,
+        );
         let timeout = self.remote.cfg.connect_timeout + self.remote.cfg.step_timeout;
         let fut = async move {
             tx.send(first)
@@ -276,6 +323,39 @@ impl RemoteController {
             }
         };
         self.remote.within(timeout, fut)
+    }
+
+    /// [`Self::open`]; a `NOT_FOUND` (this replica does not hold the gain set) is answered with a
+    /// `Synthesize` of the held problem (within `resynthesize_timeout`) and one more attempt.
+    fn open_or_resynthesize(
+        &mut self,
+        first: pb::StepRequest,
+    ) -> Result<(StepStream, pb::StepResponse), ClientError> {
+        match self.open(first.clone()) {
+            Err(ClientError::Remote {
+                code: Code::NotFound,
+                message,
+            }) => {
+                self.resyntheses += 1;
+                let timeout = self.remote.cfg.resynthesize_timeout;
+                let (g, _) = self
+                    .remote
+                    .synthesize_within(&self.problem, Some(timeout))
+                    .map_err(|e| {
+                        ClientError::Protocol(format!(
+                            "stream refused ({message}); Synthesize again failed: {e}"
+                        ))
+                    })?;
+                if g.id != self.gain_set_id {
+                    return Err(ClientError::Protocol(format!(
+                        "Synthesize of the held problem answered gain set {}, not {}",
+                        g.id, self.gain_set_id
+                    )));
+                }
+                self.open(first)
+            }
+            r => r,
+        }
     }
 
     fn exchange(&mut self, req: pb::StepRequest) -> Result<pb::StepResponse, ClientError> {
@@ -317,7 +397,7 @@ impl Controller for RemoteController {
                 }
             }
             let req = self.request(seq, t, input, true);
-            match self.open(req) {
+            match self.open_or_resynthesize(req) {
                 Ok((s, r)) => {
                     self.stream = Some(s);
                     self.streams_opened += 1;

@@ -328,3 +328,50 @@ fn bad_server_urls_are_refused_by_name() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--server"));
 }
+
+/// A Step stream refused with NOT_FOUND (a replica that does not hold the gain set) is answered with a
+/// `Synthesize` of the held problem and the stream opened again, within the same sample: here the
+/// replica fills the gain set from its peer (the activity variant is derived from the peer's Theorem 1
+/// gain set), so nothing is synthesised there.
+#[test]
+fn a_not_found_stream_is_answered_with_synthesize_and_reopened() {
+    let tmp = tempfile::tempdir().unwrap();
+    let peer = start_server(&tmp.path().join("peer"));
+    let mut problem = dsas_control::Problem::default();
+    problem.design.tau_1_candidates = vec![0.5];
+    let (base, cached) = Remote::new(RemoteConfig::new(peer.url()))
+        .unwrap()
+        .synthesize(&problem)
+        .expect("the cheap design on the peer");
+    assert!(!cached);
+    // A variant the peer never stored: a Step for it on the replica misses there and on the peer.
+    let mut driver = problem.driver;
+    driver.sigma_2 *= 2.0;
+    let variant = dsas_client::synth::retarget_activity(&base, &driver).unwrap();
+    assert_ne!(variant.id, base.id);
+
+    let replica = ServerProcess::builder()
+        .store(tmp.path().join("replica"))
+        .args(["--peers", peer.url().as_str(), "--peer-copies", "0"])
+        .start()
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut ctl = Remote::new(RemoteConfig::new(replica.url()))
+        .unwrap()
+        .controller(&variant);
+    let input = LawInput {
+        state: [0.01, 0.002, 0.003, 0.1, 0.001, 0.0],
+        v_x: 20.0,
+        driver_torque: 0.5,
+        driver_state: 0.8,
+    };
+    let local = dsas_control::PdcLaw::from_gain_set(&variant).evaluate(&input);
+    let out = ctl.step(0, 0.0, &input).expect("served after Synthesize");
+    assert_eq!(out.assist_torque, local.assist_torque);
+    assert_eq!(ctl.resyntheses(), 1);
+    assert_eq!(ctl.reconnects(), 0, "one stream opened");
+    assert_eq!(replica.metric("dsas_syntheses_total"), 0.0);
+    assert_eq!(replica.metric("dsas_peer_fills_total"), 1.0);
+    assert_eq!(peer.metric("dsas_syntheses_total"), 1.0);
+    ctl.step(1, 0.01, &input).expect("the stream goes on");
+    assert_eq!(ctl.resyntheses(), 1);
+}

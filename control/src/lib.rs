@@ -16,6 +16,7 @@
 //! | [`synthesis`] | `tau_1` search, wind capacity, the gain set |
 //! | [`law`] | (8), (15), `sat` |
 //! | [`retarget`] | the law-only parameters of (11) |
+//! | [`recheck`] | a received gain set checked from its certificate by [`verify`], (22) |
 
 #![warn(missing_docs)]
 
@@ -30,6 +31,7 @@ pub mod law;
 pub mod lmi;
 pub mod params;
 pub mod polytope;
+pub mod recheck;
 pub mod retarget;
 pub mod svec;
 pub mod synthesis;

@@ -64,6 +64,21 @@ spec:
               value: "2"
             - name: DSAS_SHUTDOWN_GRACE_SECS
               value: "10"
+            # Peer fill: a miss is fetched from the other pods (every address of the headless Service,
+            # resolved on each miss; this pod's own skipped) before it is synthesised, and each synthesis
+            # is copied to one other pod (DSAS_PEER_COPIES, default 1).
+            - name: POD_IP
+              valueFrom:
+                fieldRef:
+                  fieldPath: status.podIP
+            - name: POD_NAMESPACE
+              valueFrom:
+                fieldRef:
+                  fieldPath: metadata.namespace
+            - name: DSAS_PEERS
+              value: http://dsas-server-peers.$(POD_NAMESPACE).svc.cluster.local:50051
+            - name: DSAS_PEER_SELF
+              value: $(POD_IP):50051
           # A synthesis keeps its CPU busy for tens of seconds; the Step path is light.
           resources:
             requests:

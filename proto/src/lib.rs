@@ -8,6 +8,8 @@
 //!   request side applies the paper's defaults to unset fields (see the table below).
 //! - [`gain_set_id`]: the one derivation of a problem's gain-set id (the store's key, the wire's
 //!   `GainSet.id`, the client's cache name).
+//! - [`routing_key`] and [`ROUTING_KEY_HEADER`]: the key a caller sends so that a proxy routes every call
+//!   of a gain set to one replica; [`PEER_FETCH_HEADER`]: a replica asking a peer.
 //! - [`metrics`]: reading the server's Prometheus endpoint (`/metrics`), its other interface.
 //! - [`bench::v1`]: the benchmark's echo service `dsas.bench.v1.StepEcho` (client and server).
 //! - [`FILE_DESCRIPTOR_SET`]: the encoded `google.protobuf.FileDescriptorSet` of `dsas/v1/*.proto`,
@@ -44,6 +46,23 @@ pub use step::StepDecodeError;
 /// ([`GainSetId::derive`]). Problems equal field for field have the same id, whoever computes it.
 pub fn gain_set_id(problem: &Problem) -> GainSetId {
     GainSetId::derive(ALGORITHM_VERSION, &canonical_bytes(problem))
+}
+
+/// The metadata header that carries a call's routing key ([`routing_key`], 64 lowercase hex digits): a
+/// proxy in front of several replicas hashes it onto one replica per key. Optional; a server checks a
+/// present one against the request (`INVALID_ARGUMENT` naming this header when it is not the request's).
+pub const ROUTING_KEY_HEADER: &str = "dsas-routing-key";
+
+/// The metadata header (value `1`) of a replica's `GetGainSet` to a peer: answered from the peer's own
+/// store only (no peer fill of its own, so peers never ask each other in a loop).
+pub const PEER_FETCH_HEADER: &str = "dsas-peer-fetch";
+
+/// The routing key of every call about `problem`'s gain set: the id of its *Theorem 1 problem*
+/// (`dsas_control::retarget::theorem_problem`: the activity parameters of (11) at their defaults). A gain
+/// set derived from another by those parameters only shares its key, so both meet on the replica that ran
+/// their one synthesis (the server's single flight is keyed the same way).
+pub fn routing_key(problem: &Problem) -> GainSetId {
+    gain_set_id(&dsas_control::retarget::theorem_problem(problem))
 }
 
 /// An absent message is the default value.
@@ -97,6 +116,17 @@ mod tests {
             })
             .collect::<Vec<_>>();
         assert_eq!(svc, vec![SHARED_CONTROL_SERVICE.to_string()]);
+    }
+
+    #[test]
+    fn the_routing_key_is_the_theorem_problems_id() {
+        let mut p = Problem::default();
+        assert_eq!(routing_key(&p), gain_set_id(&p));
+        p.driver.sigma_2 = 4.0;
+        assert_ne!(gain_set_id(&p), gain_set_id(&Problem::default()));
+        assert_eq!(routing_key(&p), gain_set_id(&Problem::default()));
+        p.vehicle.mass_kg = 1800.0;
+        assert_ne!(routing_key(&p), gain_set_id(&Problem::default()));
     }
 
     #[test]

@@ -52,6 +52,10 @@ pub mod defaults {
     pub const MAX_MESSAGE_BYTES: usize = 4 * 1024 * 1024;
     /// `--shutdown-grace-secs`.
     pub const SHUTDOWN_GRACE_SECS: f64 = 10.0;
+    /// `--peer-timeout-ms`.
+    pub const PEER_TIMEOUT_MS: u64 = 500;
+    /// `--peer-copies`.
+    pub const PEER_COPIES: usize = 1;
 }
 
 /// The server's configuration (everything but the listen address is used by [`crate::serve`]).
@@ -104,6 +108,24 @@ pub struct Config {
     /// On SIGTERM/SIGINT, how long in-flight RPCs may take to finish before the server exits anyway.
     #[arg(long, env = "DSAS_SHUTDOWN_GRACE_SECS", default_value_t = defaults::SHUTDOWN_GRACE_SECS)]
     pub shutdown_grace_secs: f64,
+
+    /// Other replicas to fetch a missing gain set from before synthesising it (`http://HOST:PORT`,
+    /// comma-separated; a host name stands for every address it resolves to, resolved on each miss).
+    #[arg(long, env = "DSAS_PEERS", value_delimiter = ',')]
+    pub peers: Vec<String>,
+
+    /// This replica's own address among --peers (`HOST:PORT`), never asked.
+    #[arg(long, env = "DSAS_PEER_SELF")]
+    pub peer_self: Option<String>,
+
+    /// How long one peer may take to answer (connecting included), ms; all are asked at once.
+    #[arg(long, env = "DSAS_PEER_TIMEOUT_MS", default_value_t = defaults::PEER_TIMEOUT_MS)]
+    pub peer_timeout_ms: u64,
+
+    /// After a synthesis, on how many peers a copy is made (they fill it from this replica), so that
+    /// the gain set outlives this replica; 0: none.
+    #[arg(long, env = "DSAS_PEER_COPIES", default_value_t = defaults::PEER_COPIES)]
+    pub peer_copies: usize,
 }
 
 impl Default for Config {
@@ -122,6 +144,10 @@ impl Default for Config {
             tls_key: None,
             auth_token: None,
             shutdown_grace_secs: defaults::SHUTDOWN_GRACE_SECS,
+            peers: Vec::new(),
+            peer_self: None,
+            peer_timeout_ms: defaults::PEER_TIMEOUT_MS,
+            peer_copies: defaults::PEER_COPIES,
         }
     }
 }
@@ -139,6 +165,10 @@ impl Config {
         self.max_concurrent_syntheses
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
             .max(1)
+    }
+
+    pub fn peer_timeout(&self) -> Duration {
+        Duration::from_millis(self.peer_timeout_ms.max(1))
     }
 
     pub fn shutdown_grace(&self) -> Duration {
@@ -172,6 +202,10 @@ impl fmt::Debug for Config {
                 ),
             )
             .field("shutdown_grace_secs", &self.shutdown_grace_secs)
+            .field("peers", &self.peers)
+            .field("peer_self", &self.peer_self)
+            .field("peer_timeout_ms", &self.peer_timeout_ms)
+            .field("peer_copies", &self.peer_copies)
             .finish()
     }
 }

@@ -4,6 +4,8 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::Instant;
 
+use futures::future::{BoxFuture, FutureExt, Shared};
+
 use dsas_control::retarget::{theorem_problem, with_activity};
 use dsas_control::validate::validate;
 use dsas_control::{GainSet, PdcLaw, Problem};
@@ -16,6 +18,8 @@ use tracing::{info, warn};
 
 use crate::error::ServiceError;
 use crate::metrics::Metrics;
+use crate::peers::Peers;
+use crate::routing;
 
 /// Where the gain store is.
 #[derive(Clone, Debug)]
@@ -27,6 +31,9 @@ pub enum StoreState {
 
 /// What a synthesis flight hands to every waiter.
 type FlightResult = Result<(Arc<pb::GainSet>, bool), ServiceError>;
+
+/// One peer fill, awaited by every request that misses the same id meanwhile.
+type Fill = Shared<BoxFuture<'static, Option<Arc<pb::GainSet>>>>;
 
 /// A gain set resolved for a Step stream.
 #[derive(Debug)]
@@ -46,6 +53,9 @@ pub struct Core {
     /// held: a `GetGainSet` or a `Step` resolution that hits it touches neither the store nor the
     /// blocking pool. Bounded by [`HOT_CAPACITY`].
     hot: RwLock<HashMap<GainSetId, Arc<pb::GainSet>>>,
+    /// Where a miss is looked for before a synthesis (none: no peer fill).
+    peers: Option<Peers>,
+    fills: Mutex<HashMap<GainSetId, Fill>>,
     pub metrics: Arc<Metrics>,
 }
 
@@ -55,6 +65,7 @@ impl std::fmt::Debug for Core {
             .field("store", &*self.store.borrow())
             .field("max_pending", &self.max_pending)
             .field("synth_slots_free", &self.synth_slots.available_permits())
+            .field("peers", &self.peers)
             .finish_non_exhaustive()
     }
 }
@@ -103,12 +114,31 @@ impl Core {
         max_pending: usize,
         metrics: Arc<Metrics>,
     ) -> Arc<Self> {
+        Self::with_peers(
+            store,
+            max_concurrent_syntheses,
+            max_pending,
+            metrics,
+            None,
+        )
+    }
+
+    /// [`Core::new`] that fills misses from `peers` first ([`crate::peers`]).
+    pub fn with_peers(
+        store: watch::Receiver<StoreState>,
+        max_concurrent_syntheses: usize,
+        max_pending: usize,
+        metrics: Arc<Metrics>,
+        peers: Option<Peers>,
+    ) -> Arc<Self> {
         Arc::new(Self {
             store,
             flights: Mutex::new(HashMap::new()),
             synth_slots: Arc::new(Semaphore::new(max_concurrent_syntheses.max(1))),
             max_pending: max_pending.max(1),
             hot: RwLock::new(HashMap::new()),
+            peers,
+            fills: Mutex::new(HashMap::new()),
             metrics,
         })
     }
@@ -167,20 +197,54 @@ impl Core {
         Ok(g)
     }
 
-    /// `GetGainSet`.
-    pub async fn get(&self, id: GainSetId) -> Result<Arc<pb::GainSet>, ServiceError> {
-        self.lookup(id)
-            .await?
+    /// The stored gain set `id`, or else one filled from a peer ([`Core::fill`]); `NotFound` if neither.
+    async fn lookup_or_fill(self: &Arc<Self>, id: GainSetId) -> Result<Arc<pb::GainSet>, ServiceError> {
+        if let Some(g) = self.lookup(id).await? {
+            return Ok(g);
+        }
+        self.fill(id)
+            .await
             .ok_or_else(|| ServiceError::NotFound(id.to_hex()))
     }
 
-    /// The Step law of gain set `id`.
-    pub async fn resolve_law(&self, id: GainSetId) -> Result<ResolvedLaw, ServiceError> {
-        let g = self.get(id).await?;
+    /// `GetGainSet`; a peer's fetch (`from_peer`) is answered from the store only, any other call also
+    /// from a peer fill. A present routing `key` must be the gain set's ([`routing::check`]).
+    pub async fn get(
+        self: &Arc<Self>,
+        id: GainSetId,
+        key: Option<GainSetId>,
+        from_peer: bool,
+    ) -> Result<Arc<pb::GainSet>, ServiceError> {
+        let g = if from_peer {
+            self.lookup(id)
+                .await?
+                .ok_or_else(|| ServiceError::NotFound(id.to_hex()))?
+        } else {
+            self.lookup_or_fill(id).await?
+        };
+        if key.is_some() {
+            let problem = match &g.problem {
+                Some(p) => Problem::try_from(p)?,
+                None => Problem::default(),
+            };
+            routing::check(key, &problem, id)?;
+        }
+        Ok(g)
+    }
+
+    /// The Step law of gain set `id` (from the store or a peer fill); a present routing `key` must be the
+    /// gain set's.
+    pub async fn resolve_law(
+        self: &Arc<Self>,
+        id: GainSetId,
+        key: Option<GainSetId>,
+    ) -> Result<ResolvedLaw, ServiceError> {
+        let g = self.lookup_or_fill(id).await?;
         let cg = GainSet::try_from(&*g).map_err(|e| ServiceError::Undecodable {
             id: id.to_hex(),
             reason: e.to_string(),
         })?;
+        routing::check(key, &cg.problem, id)?;
         Ok(ResolvedLaw {
             id: id.to_hex(),
             law: PdcLaw::from_gain_set(&cg),
@@ -282,14 +346,19 @@ impl Core {
     /// The flight is keyed by the Theorem 1 problem ([`theorem_problem`]): problems that differ only in
     /// the law's activity parameters (`T_d,max`, `sigma_1..3` of (11)) share one synthesis, and each
     /// gets its own gain set (its own id) derived from that solution.
+    ///
+    /// A present routing `key` must be the problem's ([`routing::check`]). A miss is filled from a peer
+    /// before it is synthesised (inside the flight); a filled gain set is `cached` (no synthesis ran).
     pub async fn synthesize(
         self: &Arc<Self>,
         req: &pb::SynthesizeRequest,
+        key: Option<GainSetId>,
     ) -> Result<(Arc<pb::GainSet>, bool), ServiceError> {
         self.metrics.synthesize_requests.inc();
         let problem = Problem::try_from(req)?;
         validate(&problem)?;
         let id = gain_set_id(&problem);
+        routing::check(key, &problem, id)?;
         if let Some(g) = self.lookup_usable(id).await? {
             self.metrics.gain_cache_hits.inc();
             return Ok((g, true));
@@ -356,8 +425,64 @@ impl Core {
         r.clone().expect("waited for Some")
     }
 
-    /// One synthesis: wait for a slot, re-check the store, solve on the blocking pool, store.
+    /// Gain set `id` from a peer ([`Peers::fetch`]: checked from its certificate), stored; `None` without
+    /// peers or when none has it. Concurrent misses of one id share one fill.
+    pub async fn fill(self: &Arc<Self>, id: GainSetId) -> Option<Arc<pb::GainSet>> {
+        self.peers.as_ref()?;
+        let fill = {
+            let mut fills = self.fills.lock().ok()?;
+            fills
+                .entry(id)
+                .or_insert_with(|| {
+                    let core = self.clone();
+                    async move { core.fill_once(id).await }.boxed().shared()
+                })
+                .clone()
+        };
+        let r = fill.clone().await;
+        if let Ok(mut fills) = self.fills.lock() {
+            if fills.get(&id).is_some_and(|f| f.ptr_eq(&fill)) {
+                fills.remove(&id);
+            }
+        }
+        r
+    }
+
+    async fn fill_once(self: Arc<Self>, id: GainSetId) -> Option<Arc<pb::GainSet>> {
+        let peers = self.peers.as_ref()?;
+        let t0 = Instant::now();
+        let Some((g, from)) = peers.fetch(id, &self.metrics).await else {
+            self.metrics.peer_fill_misses.inc();
+            info!(gain_set_id = %id, "no peer has the gain set");
+            return None;
+        };
+        let store = match self.store().await {
+            Ok(s) => s,
+            Err(e) => {
+                warn!(gain_set_id = %id, error = %e, "peer fill: no store to keep it in");
+                return None;
+            }
+        };
+        let bytes = g.encode_to_vec();
+        if let Err(e) = Self::blocking(move || Ok(store.put(&id, &bytes)?)).await {
+            warn!(gain_set_id = %id, error = %e, "peer fill: storing failed");
+            return None;
+        }
+        let secs = t0.elapsed().as_secs_f64();
+        self.metrics.peer_fills.inc();
+        self.metrics.peer_fill_seconds.observe(secs);
+        info!(gain_set_id = %id, peer = %from, ms = secs * 1e3, "gain set filled from a peer (checked, stored)");
+        let g = Arc::new(g);
+        self.hot_put(id, g.clone());
+        Some(g)
+    }
+
+    /// One synthesis: ask the peers, wait for a slot, re-check the store, solve on the blocking pool,
+    /// store.
     async fn run_flight(self: &Arc<Self>, id: GainSetId, problem: Problem) -> FlightResult {
+        if let Some(g) = self.fill(id).await {
+            return Ok((g, true));
+        }
         let _permit = self
             .synth_slots
             .clone()
@@ -402,8 +527,18 @@ impl Core {
             Ok((Arc::new(g), false))
         })
         .await;
-        if let Ok((g, _)) = &result {
+        if let Ok((g, cached)) = &result {
             self.hot_put(id, g.clone());
+            if !cached && self.peers.is_some() {
+                // A copy on peers, in the background: the callers are answered now.
+                let core = self.clone();
+                tokio::spawn(async move {
+                    if let Some(peers) = &core.peers {
+                        let held = peers.copy(id).await;
+                        core.metrics.peer_copies.inc_by(held as u64);
+                    }
+                });
+            }
         }
         result
     }
@@ -433,14 +568,14 @@ mod tests {
         store.put(&id, &g.encode_to_vec()).unwrap();
         let core = core_on(store.clone());
 
-        let first = core.get(id).await.unwrap();
+        let first = core.get(id, None, false).await.unwrap();
         assert_eq!(*first, g);
         store.remove(&id).unwrap();
-        let second = core.get(id).await.unwrap();
+        let second = core.get(id, None, false).await.unwrap();
         assert!(Arc::ptr_eq(&first, &second));
 
         let other = GainSetId::derive("test", b"b");
-        let e = core.get(other).await.unwrap_err();
+        let e = core.get(other, None, false).await.unwrap_err();
         assert_eq!(e.code(), tonic::Code::NotFound);
     }
 }

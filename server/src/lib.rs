@@ -30,7 +30,9 @@ pub mod config;
 pub mod core;
 pub mod error;
 pub mod metrics;
+pub mod peers;
 pub mod process;
+pub mod routing;
 pub mod service;
 pub mod step;
 
@@ -70,6 +72,9 @@ pub enum ServerError {
     Tls(String),
     #[error("gain store: {0}")]
     Store(String),
+    /// `--peers` or `--peer-self` is not usable.
+    #[error("{0}")]
+    Peers(String),
     /// The `dsas-server` executable was not found ([`process::find_binary`]).
     #[error("{0}")]
     Binary(String),
@@ -120,11 +125,20 @@ pub async fn serve_with(
 
     let metrics = Arc::new(Metrics::new());
     let (store_tx, store_rx) = watch::channel(StoreState::Opening);
-    let core = Core::new(
+    let peers = peers::Peers::new(
+        &config.peers,
+        config.peer_self.as_deref(),
+        config.peer_timeout(),
+        config.peer_copies,
+        config.auth_token.as_deref(),
+    )
+    .map_err(ServerError::Peers)?;
+    let core = Core::with_peers(
         store_rx,
         config.max_concurrent_syntheses(),
         config.max_pending_syntheses,
         metrics.clone(),
+        peers,
     );
     let (drain_tx, drain_rx) = watch::channel(false);
 

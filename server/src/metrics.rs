@@ -106,6 +106,11 @@ pub struct Metrics {
     pub step_streams: Counter,
     pub active_streams: Gauge,
     pub step_latency: Arc<AtomicHistogram>,
+    pub peer_fills: Counter,
+    pub peer_fill_rejected: Counter,
+    pub peer_fill_misses: Counter,
+    pub peer_copies: Counter,
+    pub peer_fill_seconds: Histogram,
     registry: Registry,
 }
 
@@ -136,6 +141,12 @@ impl Metrics {
         let active_streams = Gauge::default();
         // 100 ns .. ~3.3 ms.
         let step_latency = Arc::new(AtomicHistogram::new(exponential_buckets(1e-7, 2.0, 16)));
+        let peer_fills = Counter::default();
+        let peer_fill_rejected = Counter::default();
+        let peer_fill_misses = Counter::default();
+        let peer_copies = Counter::default();
+        // 1 ms .. ~4 s.
+        let peer_fill_seconds = Histogram::new(exponential_buckets(1e-3, 2.0, 13));
         registry.register(
             "dsas_syntheses",
             "Theorem 1 syntheses run (cache misses that reached the solver)",
@@ -193,6 +204,32 @@ impl Metrics {
             Unit::Seconds,
             ArcHistogram(step_latency.clone()),
         );
+        registry.register(
+            "dsas_peer_fills",
+            "Gain sets fetched from a peer replica, checked and stored (instead of a synthesis)",
+            peer_fills.clone(),
+        );
+        registry.register(
+            "dsas_peer_fill_rejected",
+            "Peer answers ignored because they failed the check (wrong id, problem or certificate)",
+            peer_fill_rejected.clone(),
+        );
+        registry.register(
+            "dsas_peer_fill_misses",
+            "Peer fills in which no peer had the gain set",
+            peer_fill_misses.clone(),
+        );
+        registry.register(
+            "dsas_peer_copies",
+            "Peers that confirmed holding a copy of a gain set synthesised here",
+            peer_copies.clone(),
+        );
+        registry.register_with_unit(
+            "dsas_peer_fill_duration",
+            "Wall time of a successful peer fill (resolve, fetch, check, store)",
+            Unit::Seconds,
+            peer_fill_seconds.clone(),
+        );
         Self {
             syntheses,
             synthesis_failures,
@@ -205,6 +242,11 @@ impl Metrics {
             step_streams,
             active_streams,
             step_latency,
+            peer_fills,
+            peer_fill_rejected,
+            peer_fill_misses,
+            peer_copies,
+            peer_fill_seconds,
             registry,
         }
     }

@@ -10,6 +10,7 @@ use tracing::info;
 
 use crate::core::{parse_id, Core};
 use crate::error::ServiceError;
+use crate::routing;
 use crate::step::StepStream;
 
 /// The `dsas.v1.SharedControl` service over a [`Core`].
@@ -39,7 +40,8 @@ impl SharedControl for SharedControlService {
         request: Request<pb::SynthesizeRequest>,
     ) -> Result<Response<pb::SynthesizeResponse>, Status> {
         let t0 = std::time::Instant::now();
-        let r = self.core.synthesize(request.get_ref()).await;
+        let key = routing::key_of(request.metadata())?;
+        let r = self.core.synthesize(request.get_ref(), key).await;
         match &r {
             Ok((g, cached)) => info!(
                 gain_set_id = %g.id,
@@ -61,8 +63,10 @@ impl SharedControl for SharedControlService {
         request: Request<pb::GetGainSetRequest>,
     ) -> Result<Response<pb::GainSet>, Status> {
         let id = parse_id("id", &request.get_ref().id)?;
+        let key = routing::key_of(request.metadata())?;
+        let from_peer = routing::is_peer_fetch(request.metadata());
         Ok(Response::new(Arc::unwrap_or_clone(
-            self.core.get(id).await?,
+            self.core.get(id, key, from_peer).await?,
         )))
     }
 
@@ -79,6 +83,7 @@ impl SharedControl for SharedControlService {
         &self,
         request: Request<Streaming<pb::StepRequest>>,
     ) -> Result<Response<Self::StepStream>, Status> {
+        let key = routing::key_of(request.metadata())?;
         let slot = self.step_slots.clone().try_acquire_owned().map_err(|_| {
             Status::from(ServiceError::Exhausted(format!(
                 "{} Step streams are open (limit --max-step-streams = {})",
@@ -88,6 +93,7 @@ impl SharedControl for SharedControlService {
         Ok(Response::new(StepStream::new(
             self.core.clone(),
             request.into_inner(),
+            key,
             slot,
             self.shutdown.clone(),
         )))

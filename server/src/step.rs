@@ -99,10 +99,11 @@ impl std::fmt::Debug for StepStream {
 impl StepStream {
     /// A stream that reads its first message, resolves the gain set it names, then answers every
     /// message. Errors of the first message end the stream with that status (`InvalidArgument`,
-    /// `NotFound`).
+    /// `NotFound`); so does a `routing_key` that is not the gain set's (`dsas-routing-key`).
     pub fn new(
         core: Arc<Core>,
         mut inbound: Streaming<pb::StepRequest>,
+        routing_key: Option<dsas_gain_store::GainSetId>,
         slot: OwnedSemaphorePermit,
         mut shutdown: watch::Receiver<bool>,
     ) -> Self {
@@ -124,7 +125,7 @@ impl StepStream {
                 .into());
             }
             let id = parse_id("gain_set_id", &first.gain_set_id)?;
-            let law = core.resolve_law(id).await?;
+            let law = core.resolve_law(id, routing_key).await?;
             tracing::info!(gain_set_id = %law.id, "step stream resolved");
             Ok((inbound, first, law))
         });
