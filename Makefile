@@ -36,6 +36,7 @@ test: deps lint
 	$(PROXY_CONFIG_SYNC)
 	tests/containers/e2e.sh
 	tests/containers/replicas.sh
+	tests/containers/failover.sh
 
 lint:
 	cargo fmt --all -- --check
@@ -50,7 +51,7 @@ bench: deps
 # (tests/containers/e2e.sh: images from the dev binaries, one server container and eight simulators on a
 # compose network, a server kill and replacement; about 2 to 2.5 minutes). It skips only without a Docker
 # engine.
-.PHONY: container-test replicas-test
+.PHONY: container-test replicas-test failover-test
 container-test: deps
 	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml
 	$(PROXY_CONFIG_SYNC)
@@ -64,6 +65,15 @@ replicas-test: deps
 	$(PROXY_CONFIG_SYNC)
 	cargo build --workspace --all-targets
 	tests/containers/replicas.sh
+
+# Issue 12, phase 2, after it in `make test`: three replicas, peers of each other, behind HAProxy and
+# sixteen simulators over four designs, every call with its routing key (tests/containers/failover.sh:
+# 4 syntheses in all, one replica per design, a replica killed mid-run, its designs served by their new
+# owners from a peer copy or fill with 0 syntheses, a late client cached).
+failover-test: deps
+	$(PROXY_CONFIG_SYNC)
+	cargo build --workspace --all-targets
+	tests/containers/failover.sh
 
 # The Kubernetes ConfigMap of the proxy carries deploy/haproxy/haproxy.cfg verbatim.
 PROXY_CONFIG_SYNC = $(PY) tools/configmap_sync.py deploy/k8s/dsas-proxy.yaml dsas-proxy haproxy.cfg \

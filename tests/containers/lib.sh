@@ -156,6 +156,28 @@ ct_wait_healthy() {
   done
 }
 
+# ct_proxy_state NAME: the view of replica NAME by the proxy whose monitor is at PROXY_MONITOR, from its
+# CSV statistics, "status check_status": "UP L7OK"; "DOWN L7RSP" (a wrong answer), "DOWN L7TOUT" (none),
+# "DOWN L4CON" (refused); "MAINT (resolution)" for a name that does not resolve; "UP 1/2 ..." and
+# "DOWN 1/2 ..." on the way.
+ct_proxy_state() {
+  curl -fsS --max-time 5 "http://$PROXY_MONITOR/stats;csv" 2>/dev/null |
+    awk -F, -v s="$1" '$1 == "replicas" && $2 == s { print $18 ($37 == "" ? "" : " " $37) }'
+}
+# ct_wait_proxy_state NAME REGEX SECONDS: until the proxy's view of NAME matches the extended REGEX;
+# prints the seconds it took.
+ct_wait_proxy_state() {
+  local t0 deadline st
+  t0=$(date +%s.%N)
+  deadline=$(( $(date +%s) + $3 ))
+  while :; do
+    st=$(ct_proxy_state "$1")
+    [[ ! $st =~ $2 ]] || break
+    [ "$(date +%s)" -lt "$deadline" ] || fail "the proxy shows $1 as '$st' after $3 s, not $2"
+    sleep 0.1
+  done
+  awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }'
+}
 # ct_teardown: the project's containers (killed: the run is over, nothing to drain), what compose made
 # for it, anything left with its label, its images and every step image of their build, its build
 # context. The base image stays: it is the cache of deploy/make-base.sh.

@@ -92,27 +92,8 @@ counts() {
   done
   echo "${out[*]}"
 }
-# state NAME: the proxy's view of replica NAME from its CSV statistics, "status check_status": "UP L7OK";
-# "DOWN L7RSP" (a wrong answer), "DOWN L7TOUT" (none), "DOWN L4CON" (refused); "MAINT (resolution)"
-# for a name that does not resolve; "UP 1/2 ..." and "DOWN 1/2 ..." on the way.
-state() {
-  curl -fsS --max-time 5 "http://$PROXY_MONITOR/stats;csv" 2>/dev/null |
-    awk -F, -v s="$1" '$1 == "replicas" && $2 == s { print $18 ($37 == "" ? "" : " " $37) }'
-}
-# wait_state NAME REGEX SECONDS: until the proxy's view of NAME matches the extended REGEX; prints the
-# seconds it took.
-wait_state() {
-  local t0 deadline st
-  t0=$(date +%s.%N)
-  deadline=$(( $(date +%s) + $3 ))
-  while :; do
-    st=$(state "$1")
-    [[ ! $st =~ $2 ]] || break
-    [ "$(date +%s)" -lt "$deadline" ] || fail "the proxy shows $1 as '$st' after $3 s, not $2"
-    sleep 0.1
-  done
-  awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }'
-}
+state() { ct_proxy_state "$@"; }
+wait_state() { ct_wait_proxy_state "$@"; }
 # call [grpcurl options] METHOD: one call through the proxy, the proto from the repository (no reflection
 # round trip, so the call is one request).
 call() {
