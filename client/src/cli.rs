@@ -134,6 +134,9 @@ impl ScenarioArgs {
 pub(crate) enum Command {
     /// Synthesise a gain set (Theorem 1) and print its summary or, with --json, the whole gain set.
     Synth(SynthArgs),
+    /// Print a problem's routing key (the `dsas-routing-key` header a call about it carries, e.g. with
+    /// grpcurl through the proxy) and its gain-set id, without synthesising.
+    Key(KeyArgs),
     /// Run scenarios: trace.csv, summary.json and plots under OUT/SCENARIO/.
     Run(RunArgs),
     /// N simulators at once against a server: aggregate steps/s, step latency, errors, syntheses.
@@ -169,6 +172,13 @@ pub(crate) struct SynthArgs {
     /// Also write the gain set JSON to this file.
     #[arg(long, value_name = "FILE")]
     pub(crate) out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct KeyArgs {
+    /// JSON of a whole Problem (missing keys take defaults; none: the paper's problem).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) problem: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -18,7 +18,7 @@ use dsas_client::{fleet, synth, ClientError};
 use dsas_control::params::VehicleParams;
 use dsas_control::Problem;
 
-use crate::cli::{kinds_of, Cli, Command, FleetArgs, RunArgs, SynthArgs};
+use crate::cli::{kinds_of, Cli, Command, FleetArgs, KeyArgs, RunArgs, SynthArgs};
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -32,6 +32,7 @@ fn main() -> ExitCode {
     };
     let res = match cli.command {
         Command::Synth(a) => cmd_synth(a),
+        Command::Key(a) => cmd_key(a),
         Command::Run(a) => cmd_run(a),
         Command::Fleet(a) => cmd_fleet(a),
         #[cfg(feature = "demo")]
@@ -46,6 +47,18 @@ fn main() -> ExitCode {
             ExitCode::from(e.exit_code())
         }
     }
+}
+
+/// `dsas key`: the routing key on the first line, the gain-set id on the second.
+fn cmd_key(a: KeyArgs) -> Result<(), ClientError> {
+    let problem: Problem = match &a.problem {
+        Some(p) => synth::read_json(p, "problem")?,
+        None => Problem::default(),
+    };
+    dsas_control::validate::validate(&problem)?;
+    println!("{}", dsas_proto::routing_key(&problem).to_hex());
+    println!("{}", synth::gain_set_id(&problem));
+    Ok(())
 }
 
 fn cmd_synth(a: SynthArgs) -> Result<(), ClientError> {

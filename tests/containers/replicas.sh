@@ -130,9 +130,13 @@ owner() {
   [ -n "$found" ] || fail "key ${1:-(none)}: $2 probes counted as ${before[*]} -> ${after[*]} over ${REPLICAS[*]}"
   echo "$found"
 }
-# The keys: gain-set ids in form (64 hex digits), as clients are to send them (deploy/README.md).
-KEYS=()
-for i in $(seq -w 1 12); do KEYS+=("$(printf 'key %s' "$i" | sha256sum | cut -c1-64)"); done
+# The keys: gain-set ids in form (64 hex digits), as clients send them (deploy/README.md). The first is
+# the real key of the one-tau_1 design synthesised below (`dsas key`: a server checks the header of a
+# call against its request); the probes are rejected before that check.
+echo '{"design": {"tau1Candidates": [0.5]}}' >"$OUT/one-tau.json"
+KEYS=("$("$BIN_DIR/dsas" key --problem "$OUT/one-tau.json" | head -1)")
+[[ ${KEYS[0]} =~ ^[0-9a-f]{64}$ ]] || fail "dsas key printed '${KEYS[0]}'"
+for i in $(seq -w 2 12); do KEYS+=("$(printf 'key %s' "$i" | sha256sum | cut -c1-64)"); done
 declare -A HOME_OF=()
 # owners N: the owner of every key (N probes each) into OWNER_OF, and a one-line tally into TALLY.
 declare -A OWNER_OF=()
