@@ -72,22 +72,14 @@ compose config -q || fail "deploy/compose.yaml with tests/containers/compose.e2e
 # --- the two gain sets on the host, while the images build ---------------------------------------------
 # The simulators name their problem by these files (compose.e2e.yaml); the server's syntheses must give
 # the same gain sets.
-declare -A SYNTH_PID=()
-for d in "${DESIGNS[@]}"; do
-  echo "{\"design\": {\"tau1Candidates\": [${TAU1[$d]}]}}" >"$OUT/problem-$d.json"
-  "$BIN_DIR/dsas" synth --local --problem "$OUT/problem-$d.json" --out "$OUT/gain-set-$d.json" \
-    >"$OUT/host-synth-$d.log" 2>&1 &
-  SYNTH_PID[$d]=$!
-done
+for d in "${DESIGNS[@]}"; do ct_host_synth_start "$d" "{\"design\": {\"tau1Candidates\": [${TAU1[$d]}]}}"; done
 
 # --- images -------------------------------------------------------------------------------------------
 # The client first, then the proxy, then the server: each builds the stages before it (legacy builder).
 ct_build "$BIN_DIR" client="$CLIENT_IMAGE" proxy="$PROXY_IMAGE" server="$SERVER_IMAGE"
 pass "images built ($(ct_size "$SERVER_IMAGE") server, $(ct_size "$CLIENT_IMAGE") client), both run as 10001:10001"
 
-for d in "${DESIGNS[@]}"; do
-  wait "${SYNTH_PID[$d]}" || { cat "$OUT/host-synth-$d.log" >&2; fail "host synthesis of design $d"; }
-done
+for d in "${DESIGNS[@]}"; do ct_host_synth_wait "$d"; done
 log "host syntheses done"
 
 # --- helpers ------------------------------------------------------------------------------------------

@@ -76,18 +76,12 @@ if [ "$(id -u)" = 0 ]; then chown 10001:10001 "$OUT"; else chmod 0777 "$OUT"; fi
 compose config -q || fail "deploy/compose.yaml with deploy/compose.replicas.yaml does not validate"
 
 # --- the four gain sets on the host, while the images build (their ids name the designs) ---------------
-declare -A SYNTH_PID=()
-for d in "${DESIGNS[@]}"; do
-  echo "${PROBLEM[$d]}" >"$OUT/problem-$d.json"
-  "$BIN_DIR/dsas" synth --local --problem "$OUT/problem-$d.json" --out "$OUT/gain-set-$d.json" \
-    >"$OUT/host-synth-$d.log" 2>&1 &
-  SYNTH_PID[$d]=$!
-done
+for d in "${DESIGNS[@]}"; do ct_host_synth_start "$d" "${PROBLEM[$d]}"; done
 ct_build "$BIN_DIR" client="$CLIENT_IMAGE" proxy="$PROXY_IMAGE" server="$SERVER_IMAGE"
 pass "images built ($(ct_size "$PROXY_IMAGE") proxy, $(ct_size "$SERVER_IMAGE") server, $(ct_size "$CLIENT_IMAGE") client)"
 declare -A ID=() DESIGN_OF_ID=()
 for d in "${DESIGNS[@]}"; do
-  wait "${SYNTH_PID[$d]}" || { cat "$OUT/host-synth-$d.log" >&2; fail "host synthesis of design $d"; }
+  ct_host_synth_wait "$d"
   ID[$d]=$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["id"])' "$OUT/gain-set-$d.json")
   DESIGN_OF_ID[${ID[$d]}]=$d
   chmod a+r "$OUT/gain-set-$d.json"
@@ -95,11 +89,6 @@ done
 log "host syntheses done: ${ID[a]:0:8} ${ID[b]:0:8} ${ID[c]:0:8} ${ID[d]:0:8}"
 
 # --- helpers ------------------------------------------------------------------------------------------
-find_replica() {
-  CID[$1]=$(ct_cid "$1")
-  [ -n "${CID[$1]}" ] || fail "no container for $1"
-  METRICS[$1]="http://$(ct_port "${CID[$1]}" 9464)/metrics"
-}
 # total METRIC REPLICA...: the sum of METRIC over the replicas named (fails if one cannot be read).
 total() {
   local m=$1 r v s=0
@@ -163,16 +152,7 @@ wait_streams() {
 }
 
 # --- replicas, then the proxy -------------------------------------------------------------------------
-log "starting project $PROJECT: ${REPLICAS[*]}, then the proxy"
-compose up -d --no-build "${REPLICAS[@]}" >/dev/null 2>&1 || fail "docker-compose up replicas"
-for r in "${REPLICAS[@]}"; do find_replica "$r"; done
-for r in "${REPLICAS[@]}"; do ct_wait_healthy "${CID[$r]}" 60; done
-compose up -d --no-build --no-deps server >/dev/null 2>&1 || fail "docker-compose up server (the proxy)"
-PROXY=$(ct_cid server)
-[ -n "$PROXY" ] || fail "no proxy container"
-PROXY_GRPC=$(ct_port "$PROXY" 50051)
-PROXY_MONITOR=$(ct_port "$PROXY" 9464)
-for r in "${REPLICAS[@]}"; do ct_wait_proxy_state "$r" "^UP L7OK$" 30 >/dev/null; done
+ct_replicas_up
 pass "${REPLICAS[*]} UP behind the proxy at $PROXY_GRPC, each with DSAS_PEERS (the other two)"
 
 # --- sixteen simulators, four designs -----------------------------------------------------------------

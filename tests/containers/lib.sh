@@ -156,6 +156,42 @@ ct_wait_healthy() {
   done
 }
 
+# ct_host_synth_start D PROBLEM_JSON: OUT/problem-D.json, and its gain set synthesised on the host in the
+# background into OUT/gain-set-D.json (SYNTH_PID[D]); ct_host_synth_wait D fails if that synthesis did.
+declare -A SYNTH_PID=()
+ct_host_synth_start() {
+  echo "$2" >"$OUT/problem-$1.json"
+  "$BIN_DIR/dsas" synth --local --problem "$OUT/problem-$1.json" --out "$OUT/gain-set-$1.json" \
+    >"$OUT/host-synth-$1.log" 2>&1 &
+  SYNTH_PID[$1]=$!
+}
+ct_host_synth_wait() {
+  wait "${SYNTH_PID[$1]}" || { cat "$OUT/host-synth-$1.log" >&2; fail "host synthesis of design $1"; }
+}
+
+# ct_find_replica NAME: its container CID[NAME] and metrics URL METRICS[NAME] (again after it is replaced).
+ct_find_replica() {
+  CID[$1]=$(ct_cid "$1")
+  [ -n "${CID[$1]}" ] || fail "no container for $1"
+  METRICS[$1]="http://$(ct_port "${CID[$1]}" 9464)/metrics"
+}
+
+# ct_replicas_up: the replicas REPLICAS started and healthy, then the proxy (service "server"): PROXY,
+# PROXY_GRPC, PROXY_MONITOR, every replica UP L7OK by its check.
+ct_replicas_up() {
+  local r
+  log "starting project $PROJECT: ${REPLICAS[*]}, then the proxy"
+  compose up -d --no-build "${REPLICAS[@]}" >/dev/null 2>&1 || fail "docker-compose up replicas"
+  for r in "${REPLICAS[@]}"; do ct_find_replica "$r"; done
+  for r in "${REPLICAS[@]}"; do ct_wait_healthy "${CID[$r]}" 60; done
+  compose up -d --no-build --no-deps server >/dev/null 2>&1 || fail "docker-compose up server (the proxy)"
+  PROXY=$(ct_cid server)
+  [ -n "$PROXY" ] || fail "no proxy container"
+  PROXY_GRPC=$(ct_port "$PROXY" 50051)
+  PROXY_MONITOR=$(ct_port "$PROXY" 9464)
+  for r in "${REPLICAS[@]}"; do ct_wait_proxy_state "$r" "^UP L7OK$" 30 >/dev/null; done
+}
+
 # ct_proxy_state NAME: the view of replica NAME by the proxy whose monitor is at PROXY_MONITOR, from its
 # CSV statistics, "status check_status": "UP L7OK"; "DOWN L7RSP" (a wrong answer), "DOWN L7TOUT" (none),
 # "DOWN L4CON" (refused); "MAINT (resolution)" for a name that does not resolve; "UP 1/2 ..." and

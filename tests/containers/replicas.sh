@@ -74,12 +74,7 @@ declare -A CID=() METRICS=()
 PROXY=
 PROXY_GRPC=
 PROXY_MONITOR=
-# find_replica NAME: its container and metrics URL (again after it is replaced).
-find_replica() {
-  CID[$1]=$(ct_cid "$1")
-  [ -n "${CID[$1]}" ] || fail "no container for $1"
-  METRICS[$1]="http://$(ct_port "${CID[$1]}" 9464)/metrics"
-}
+find_replica() { ct_find_replica "$@"; }
 # counts METRIC: the metric of each replica, in REPLICAS order ("-" for one that cannot be read, and
 # for the replica PAUSED, which would only time out).
 PAUSED=
@@ -155,16 +150,7 @@ owners() {
 }
 
 # --- replicas, then the proxy -------------------------------------------------------------------------
-log "starting project $PROJECT: ${REPLICAS[*]}"
-compose up -d --no-build "${REPLICAS[@]}" >/dev/null 2>&1 || fail "docker-compose up replicas"
-for r in "${REPLICAS[@]}"; do find_replica "$r"; done
-for r in "${REPLICAS[@]}"; do ct_wait_healthy "${CID[$r]}" 60; done
-compose up -d --no-build --no-deps server >/dev/null 2>&1 || fail "docker-compose up server (the proxy)"
-PROXY=$(ct_cid server)
-[ -n "$PROXY" ] || fail "no proxy container"
-PROXY_GRPC=$(ct_port "$PROXY" 50051)
-PROXY_MONITOR=$(ct_port "$PROXY" 9464)
-for r in "${REPLICAS[@]}"; do wait_state "$r" "^UP L7OK$" 30 >/dev/null; done
+ct_replicas_up
 code=$(curl -s -o /dev/null -w '%{http_code}' --max-time 5 "http://$PROXY_MONITOR/healthz")
 [ "$code" = 200 ] || fail "proxy /healthz answered $code"
 pass "proxy at $PROXY_GRPC: ${REPLICAS[*]} UP by the grpc.health.v1 check (L7OK), /healthz 200"
