@@ -24,6 +24,19 @@ fn keyed<T>(msg: T, key: &str) -> tonic::Request<T> {
     r
 }
 
+/// A replica on the empty store `dir` whose one peer is `peer_url` (no copies of its own), serving.
+async fn replica_of(dir: &std::path::Path, peer_url: &str) -> common::Server {
+    let s = start(
+        dir,
+        Opts {
+            extra: &["--peers", peer_url, "--peer-copies", "0"],
+            ..Opts::default()
+        },
+    );
+    s.wait_serving().await;
+    s
+}
+
 /// Poll `f` every 50 ms until it holds, at most `limit`.
 async fn eventually(limit: Duration, what: &str, mut f: impl FnMut() -> bool) {
     let t0 = Instant::now();
@@ -49,15 +62,7 @@ async fn a_replica_fills_a_missing_gain_set_from_its_peer_and_synthesises_nothin
 
     // GetGainSet on an empty replica: filled from the peer.
     let tmp = temp_dir();
-    let peers = ["--peers", peer_url.as_str(), "--peer-copies", "0"];
-    let b = start(
-        &tmp.path().join("b"),
-        Opts {
-            extra: &peers,
-            ..Opts::default()
-        },
-    );
-    b.wait_serving().await;
+    let b = replica_of(&tmp.path().join("b"), &peer_url).await;
     let mut cb = b.client().await;
     let t0 = Instant::now();
     let got = cb
@@ -84,14 +89,7 @@ async fn a_replica_fills_a_missing_gain_set_from_its_peer_and_synthesises_nothin
     assert_eq!(peer.metric("dsas_syntheses_total"), 0.0);
 
     // A Step stream on another empty replica: resolved through a fill.
-    let c = start(
-        &tmp.path().join("c"),
-        Opts {
-            extra: &peers,
-            ..Opts::default()
-        },
-    );
-    c.wait_serving().await;
+    let c = replica_of(&tmp.path().join("c"), &peer_url).await;
     let mut out = c
         .client()
         .await
@@ -110,14 +108,7 @@ async fn a_replica_fills_a_missing_gain_set_from_its_peer_and_synthesises_nothin
     assert_eq!(c.metric("dsas_peer_fills_total"), 1.0);
 
     // Synthesize on a third: filled (cached: true), no synthesis.
-    let d = start(
-        &tmp.path().join("d"),
-        Opts {
-            extra: &peers,
-            ..Opts::default()
-        },
-    );
-    d.wait_serving().await;
+    let d = replica_of(&tmp.path().join("d"), &peer_url).await;
     let r = d
         .client()
         .await
@@ -156,14 +147,7 @@ async fn a_peer_answering_a_tampered_gain_set_is_ignored_and_logged() {
     peer.wait_serving().await;
     let tmp = temp_dir();
     let peer_url = peer.url();
-    let b = start(
-        &tmp.path().join("b"),
-        Opts {
-            extra: &["--peers", peer_url.as_str(), "--peer-copies", "0"],
-            ..Opts::default()
-        },
-    );
-    b.wait_serving().await;
+    let b = replica_of(&tmp.path().join("b"), &peer_url).await;
     let e = b
         .client()
         .await
