@@ -72,8 +72,7 @@ pub fn request<T>(msg: T, auth: Option<&AsciiMetadataValue>) -> Request<T> {
 /// several replicas sends every call of one gain set to one replica.
 pub fn with_routing_key<T>(mut req: Request<T>, key: &dsas_control::GainSetId) -> Request<T> {
     let v = AsciiMetadataValue::try_from(key.to_hex()).expect("hex digits are ASCII");
-    req.metadata_mut()
-        .insert(dsas_proto::ROUTING_KEY_HEADER, v);
+    req.metadata_mut().insert(dsas_proto::ROUTING_KEY_HEADER, v);
     req
 }
 

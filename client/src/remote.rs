@@ -168,7 +168,9 @@ impl Remote {
             Some(t) => self
                 .rt
                 .block_on(tokio::time::timeout(t, c.synthesize(req)))
-                .unwrap_or_else(|_| Err(Status::deadline_exceeded(format!("no answer within {t:?}")))),
+                .unwrap_or_else(|_| {
+                    Err(Status::deadline_exceeded(format!("no answer within {t:?}")))
+                }),
         };
         let resp = match answer {
             Ok(r) => r.into_inner(),

@@ -114,13 +114,7 @@ impl Core {
         max_pending: usize,
         metrics: Arc<Metrics>,
     ) -> Arc<Self> {
-        Self::with_peers(
-            store,
-            max_concurrent_syntheses,
-            max_pending,
-            metrics,
-            None,
-        )
+        Self::with_peers(store, max_concurrent_syntheses, max_pending, metrics, None)
     }
 
     /// [`Core::new`] that fills misses from `peers` first ([`crate::peers`]).
@@ -198,7 +192,10 @@ impl Core {
     }
 
     /// The stored gain set `id`, or else one filled from a peer ([`Core::fill`]); `NotFound` if neither.
-    async fn lookup_or_fill(self: &Arc<Self>, id: GainSetId) -> Result<Arc<pb::GainSet>, ServiceError> {
+    async fn lookup_or_fill(
+        self: &Arc<Self>,
+        id: GainSetId,
+    ) -> Result<Arc<pb::GainSet>, ServiceError> {
         if let Some(g) = self.lookup(id).await? {
             return Ok(g);
         }

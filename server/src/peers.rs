@@ -226,8 +226,8 @@ impl Peers {
         if let Some(a) = &self.auth {
             req.metadata_mut().insert("authorization", a.clone());
         }
-        let call = SharedControlClient::new(channel).get_gain_set(req);
-        match tokio::time::timeout(timeout, call).await {
+        let mut client = SharedControlClient::new(channel);
+        match tokio::time::timeout(timeout, client.get_gain_set(req)).await {
             Err(_) => Reply::Failed(format!("no answer within {timeout:?}")),
             Ok(Ok(r)) => Reply::Found(r.into_inner()),
             Ok(Err(s)) if s.code() == Code::NotFound => Reply::Missing,
@@ -237,7 +237,11 @@ impl Peers {
 
     /// Gain set `id` from the first peer whose answer passes [`check_answer`], with that peer's address;
     /// `None` when no peer has it (or none could be asked).
-    pub async fn fetch(&self, id: GainSetId, metrics: &Metrics) -> Option<(pb::GainSet, SocketAddr)> {
+    pub async fn fetch(
+        &self,
+        id: GainSetId,
+        metrics: &Metrics,
+    ) -> Option<(pb::GainSet, SocketAddr)> {
         let addrs = self.addresses().await;
         let mut replies: FuturesUnordered<_> = addrs
             .iter()
@@ -292,8 +296,12 @@ impl Peers {
                 Reply::Found(g) => {
                     warn!(peer = %addr, gain_set_id = %id, answered = %g.id, "copy: peer answered another gain set")
                 }
-                Reply::Missing => warn!(peer = %addr, gain_set_id = %id, "copy: peer could not fill it"),
-                Reply::Failed(e) => warn!(peer = %addr, gain_set_id = %id, error = %e, "copy failed"),
+                Reply::Missing => {
+                    warn!(peer = %addr, gain_set_id = %id, "copy: peer could not fill it")
+                }
+                Reply::Failed(e) => {
+                    warn!(peer = %addr, gain_set_id = %id, error = %e, "copy failed")
+                }
             }
         }
         held
@@ -320,7 +328,9 @@ mod tests {
     fn peer_urls_are_checked_by_flag() {
         let t = Duration::from_millis(100);
         assert!(Peers::new(&[], None, t, 1, None).unwrap().is_none());
-        assert!(Peers::new(&["".into()], None, t, 1, None).unwrap().is_none());
+        assert!(Peers::new(&["".into()], None, t, 1, None)
+            .unwrap()
+            .is_none());
         let p = Peers::new(
             &["http://replica1:50051".into(), "http://[::1]:7".into()],
             Some("replica1:50051"),

@@ -64,7 +64,11 @@ mod tests {
         let e = check(Some(other), &p, id).unwrap_err();
         let s = tonic::Status::from(e);
         assert_eq!(s.code(), tonic::Code::InvalidArgument);
-        assert!(s.message().starts_with("dsas-routing-key: "), "{}", s.message());
+        assert!(
+            s.message().starts_with("dsas-routing-key: "),
+            "{}",
+            s.message()
+        );
         assert!(s.message().contains(&key.to_hex()), "{}", s.message());
         assert_eq!(s.metadata().get("dsas-field").unwrap(), ROUTING_KEY_HEADER);
     }

@@ -123,9 +123,7 @@ async fn a_replica_fills_a_missing_gain_set_from_its_peer_and_synthesises_nothin
 
     // An id no peer holds: NOT_FOUND after asking (a miss counted).
     let e = cb
-        .get_gain_set(pb::GetGainSetRequest {
-            id: "0".repeat(64),
-        })
+        .get_gain_set(pb::GetGainSetRequest { id: "0".repeat(64) })
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::NotFound);
@@ -248,7 +246,11 @@ async fn a_routing_key_that_is_not_the_calls_is_invalid_argument_naming_the_head
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
-    assert!(e.message().starts_with("dsas-routing-key: "), "{}", e.message());
+    assert!(
+        e.message().starts_with("dsas-routing-key: "),
+        "{}",
+        e.message()
+    );
 
     // GetGainSet.
     c.get_gain_set(keyed(pb::GetGainSetRequest { id: id.clone() }, &id))
@@ -261,7 +263,10 @@ async fn a_routing_key_that_is_not_the_calls_is_invalid_argument_naming_the_head
 
     // Step: the stream ends with the status before any torque.
     let mut out = c
-        .step(keyed(tokio_stream::iter(vec![step_req(&id, 1, 0.1)]), &wrong))
+        .step(keyed(
+            tokio_stream::iter(vec![step_req(&id, 1, 0.1)]),
+            &wrong,
+        ))
         .await
         .unwrap()
         .into_inner();

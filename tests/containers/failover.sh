@@ -222,6 +222,17 @@ for d in "${moved[@]}"; do
   [ "${OWNER[$d]}" != "$VICTIM" ] || fail "design $d: no stream re-opened after the kill ($now)"
 done
 fills=$(( $(total dsas_peer_fills_total "${survivors[@]}") - fills_before ))
+# What a fill costs against a synthesis: the replicas' own histograms (sum / count, ms).
+mean_ms() {
+  local sum=0 count=0 r v
+  for r in "${survivors[@]}"; do
+    v=$(curl -fsS --max-time 5 "${METRICS[$r]}" | awk -v n="$1" '$1 == n "_sum" { s = $2 } $1 == n "_count" { c = $2 } END { print s + 0, c + 0 }')
+    sum=$(awk -v a="$sum" -v b="${v% *}" 'BEGIN { print a + b }')
+    count=$((count + ${v#* }))
+  done
+  awk -v s="$sum" -v c="$count" 'BEGIN { if (c > 0) printf "%.1f ms (%d)", 1000 * s / c, c; else print "none" }'
+}
+log "on the survivors: synthesis $(mean_ms dsas_synthesis_duration_seconds), peer fill $(mean_ms dsas_peer_fill_duration_seconds) (mean, count)"
 pass "all 16 streams back on ${survivors[*]} $back s after the kill, 0 new syntheses (designs ${moved[*]} now: $now; $fills peer fills after the kill, the rest served from the peer copy)"
 
 # --- a late client ------------------------------------------------------------------------------------
