@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use dsas_client::remote::RemoteConfig;
 use dsas_client::scenario::{Options, ScenarioKind};
+use dsas_client::sim::{LaneChoice, RoadOptions};
 use dsas_client::ClientError;
 
 #[derive(Parser, Debug)]
@@ -54,6 +55,10 @@ pub(crate) struct RemoteArgs {
     /// Longest reconnection backoff, ms (it starts at 100 ms and doubles).
     #[arg(long, default_value_t = 2000, value_name = "MS")]
     pub(crate) max_backoff_ms: u64,
+    /// How long Synthesize keeps retrying a server it cannot reach (restarting, being replaced), ms; 0:
+    /// one attempt.
+    #[arg(long, default_value_t = 30000, value_name = "MS")]
+    pub(crate) synthesize_retry_ms: u64,
 }
 
 impl RemoteArgs {
@@ -70,6 +75,7 @@ impl RemoteArgs {
         c.step_timeout = Duration::from_millis(self.step_timeout_ms);
         c.connect_timeout = Duration::from_millis(self.connect_timeout_ms);
         c.backoff_max = Duration::from_millis(self.max_backoff_ms);
+        c.synthesize_retry = Duration::from_millis(self.synthesize_retry_ms);
         Ok(c)
     }
 }
@@ -80,6 +86,20 @@ pub(crate) struct ScenarioArgs {
     /// Road file for lane-keeping (.csv with s,x,y,curvature,heading or s,curvature; or .xodr).
     #[arg(long, value_name = "FILE")]
     pub(crate) road: Option<PathBuf>,
+    /// OpenDRIVE roads: the line driven. `right` (default): the centre of the first lane on the right
+    /// whose type is driving; a lane id (-1, -2, 1, ...): the centre of that lane; `reference`: the
+    /// reference line (the plan view, no lanes).
+    #[arg(
+        long,
+        value_name = "LANE",
+        default_value = "right",
+        allow_hyphen_values = true
+    )]
+    pub(crate) lane: LaneChoice,
+    /// OpenDRIVE files with several roads: the id of the one to drive (links and junctions are not
+    /// followed).
+    #[arg(long, value_name = "ID")]
+    pub(crate) road_id: Option<String>,
     /// Integration step, s (default 0.001).
     #[arg(long)]
     pub(crate) dt: Option<f64>,
@@ -118,6 +138,10 @@ impl ScenarioArgs {
         }
         Ok(Options {
             road_file: self.road.clone(),
+            road_options: RoadOptions {
+                lane: self.lane,
+                road_id: self.road_id.clone(),
+            },
             dt_s: self.dt,
             duration_s: self.duration,
             wind_n: self.wind,

@@ -3,7 +3,7 @@
 //! every message carries `seq` and `t`.
 //!
 //! Failure: when the stream breaks, a reply is late (`step_timeout`) or the server cannot be reached, the
-//! sample is [`Unavailable`] and the simulator applies `T_c = 0` (driver only). The controller then
+//! sample is [`Unavailable`] and the simulator ramps `T_c` to 0 (then the driver alone). The controller then
 //! reconnects with exponential backoff (wall clock), so a run outlives a server restart; each re-opened
 //! stream is counted in [`Controller::reconnects`]. A stream refused with `NOT_FOUND` (a replica that
 //! does not hold the gain set, e.g. the new owner of its key after a failover) is answered by calling
@@ -50,6 +50,9 @@ pub struct RemoteConfig {
     /// First reconnection delay; doubles up to `backoff_max`.
     pub backoff_min: Duration,
     pub backoff_max: Duration,
+    /// How long `Synthesize` keeps retrying a server it cannot reach (restarting, being replaced), with
+    /// the same backoff. Zero: one attempt.
+    pub synthesize_retry: Duration,
     /// The `Synthesize` that answers a Step stream's `NOT_FOUND` (a peer fill takes milliseconds, a
     /// synthesis tens of seconds).
     pub resynthesize_timeout: Duration,
@@ -66,6 +69,7 @@ impl RemoteConfig {
             step_timeout: Duration::from_secs(1),
             backoff_min: Duration::from_millis(100),
             backoff_max: Duration::from_secs(2),
+            synthesize_retry: Duration::from_secs(30),
             resynthesize_timeout: Duration::from_secs(300),
         }
     }
@@ -148,12 +152,26 @@ impl Remote {
 
     /// `Synthesize` the gain set of `problem` (the server's cache or a synthesis there). Returns the gain
     /// set (with the server's id) and whether the server had it stored already.
+    ///
+    /// `Synthesize` is idempotent (a gain set is a pure function of its problem), so a server that cannot
+    /// be reached is retried with the reconnection backoff for up to `synthesize_retry`; any answer of
+    /// the server, an error included, is final.
     pub fn synthesize(&mut self, problem: &Problem) -> Result<(GainSet, bool), ClientError> {
-        self.synthesize_within(problem, None)
+        let deadline = Instant::now() + self.cfg.synthesize_retry;
+        let mut delay = self.cfg.backoff_min;
+        loop {
+            match self.synthesize_once(problem, None) {
+                Err(e) if e.is_unreachable() && Instant::now() + delay < deadline => {
+                    std::thread::sleep(delay);
+                    delay = (delay * 2).min(self.cfg.backoff_max);
+                }
+                r => return r,
+            }
+        }
     }
 
-    /// [`Self::synthesize`], given up after `timeout` when there is one.
-    fn synthesize_within(
+    /// One `Synthesize`, given up after `timeout` when there is one.
+    fn synthesize_once(
         &mut self,
         problem: &Problem,
         timeout: Option<Duration>,
@@ -342,7 +360,7 @@ impl RemoteController {
                 let timeout = self.remote.cfg.resynthesize_timeout;
                 let (g, _) = self
                     .remote
-                    .synthesize_within(&self.problem, Some(timeout))
+                    .synthesize_once(&self.problem, Some(timeout))
                     .map_err(|e| {
                         ClientError::Protocol(format!(
                             "stream refused ({message}); Synthesize again failed: {e}"

@@ -277,6 +277,75 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
     }
 }
 
+/// Lane keeping on a curve through the server equals the local run (1e-9): the measured curvature
+/// crosses the wire and the server's law adds the same feedforward.
+#[test]
+fn lane_keeping_on_a_curve_remote_equals_local() {
+    let tmp = tempfile::tempdir().unwrap();
+    let server = start_server(&tmp.path().join("store"));
+    let url = server.url();
+    let road = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/roads/circle_r300.xodr");
+    let road = road.to_str().unwrap();
+    let (remote_dir, local_dir) = (tmp.path().join("remote"), tmp.path().join("local"));
+    let common = ["--road", road, "--duration", "20", "--no-plots", "--quiet"];
+    let mut a = vec!["run", "lane-keeping", "--server", &url, "--out"];
+    a.push(remote_dir.to_str().unwrap());
+    a.extend(common);
+    dsas(&a);
+    // The same gain set, from the server's store (no second synthesis).
+    let problem = tmp.path().join("problem.json");
+    std::fs::write(
+        &problem,
+        serde_json::to_string(&dsas_client::scenario::scenario_problem(
+            dsas_client::scenario::ScenarioKind::LaneKeeping,
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let g_path = tmp.path().join("gain-set.json");
+    dsas(&[
+        "synth",
+        "--server",
+        &url,
+        "--problem",
+        problem.to_str().unwrap(),
+        "--json",
+        "--out",
+        g_path.to_str().unwrap(),
+    ]);
+    assert_eq!(server.metric("dsas_syntheses_total"), 1.0);
+    let mut b = vec!["run", "lane-keeping", "--local", "--gain-set"];
+    b.push(g_path.to_str().unwrap());
+    b.push("--out");
+    b.push(local_dir.to_str().unwrap());
+    b.extend(common);
+    dsas(&b);
+    let (hr, rr) = trace(&remote_dir.join("lane-keeping/trace.csv"));
+    let (hl, rl) = trace(&local_dir.join("lane-keeping/trace.csv"));
+    assert_eq!(hr, hl);
+    assert_eq!(rr.len(), 20_000);
+    assert_eq!(rr.len(), rl.len());
+    let col = |n: &str| hr.iter().position(|c| c == n).expect(n);
+    let (ff, k) = (col("feedforward"), col("curvature"));
+    assert!(
+        rr.iter().all(|r| r[k] > 0.003),
+        "a left circle: curvature sent"
+    );
+    assert!(
+        rr.iter().skip(1).all(|r| r[ff] > 5.0),
+        "the feedforward acts"
+    );
+    let mut worst = 0.0f64;
+    for (x, y) in rr.iter().zip(&rl) {
+        for (u, v) in x.iter().zip(y) {
+            if !u.is_nan() {
+                worst = worst.max((u - v).abs());
+            }
+        }
+    }
+    assert!(worst <= 1e-9, "remote and local traces differ by {worst}");
+}
+
 #[test]
 fn an_unreachable_server_is_an_outage_with_backoff_not_a_hang() {
     // A port with nothing behind it.
@@ -306,6 +375,54 @@ fn an_unreachable_server_is_an_outage_with_backoff_not_a_hang() {
     assert!(e.0.contains("next attempt"), "{}", e.0);
     assert!(t.elapsed() < Duration::from_secs(2));
     assert_eq!(c.reconnects(), 0);
+}
+
+/// `Synthesize` (idempotent) keeps trying a server that is not there yet, with the reconnection backoff,
+/// for `synthesize_retry`; the server's first answer (here a refusal of a bad problem) is final. With no
+/// retry time it fails at once.
+#[test]
+fn synthesize_waits_for_a_server_that_is_starting() {
+    let port = {
+        let l = TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().port()
+    };
+    let mut cfg = RemoteConfig::new(format!("http://127.0.0.1:{port}"));
+    cfg.connect_timeout = Duration::from_millis(300);
+    cfg.synthesize_retry = Duration::ZERO;
+    let mut bad = dsas_control::Problem::default();
+    bad.vehicle.mass_kg = -1.0;
+    let t = Instant::now();
+    let e = Remote::new(cfg.clone())
+        .unwrap()
+        .synthesize(&bad)
+        .unwrap_err();
+    assert!(e.is_unreachable(), "{e}");
+    assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
+
+    let store = tempfile::tempdir().unwrap();
+    let dir = store.path().to_path_buf();
+    let later = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(1500));
+        ServerProcess::builder()
+            .store(dir.join("store"))
+            .listen(format!("127.0.0.1:{port}"))
+            .start()
+            .unwrap_or_else(|e| panic!("{e}"))
+    });
+    cfg.synthesize_retry = Duration::from_secs(30);
+    cfg.backoff_max = Duration::from_millis(200);
+    let t = Instant::now();
+    let e = Remote::new(cfg).unwrap().synthesize(&bad).unwrap_err();
+    let waited = t.elapsed();
+    let _server = later.join().unwrap();
+    match &e {
+        dsas_client::ClientError::Remote { code, message } => {
+            assert_eq!(*code, tonic::Code::InvalidArgument, "{message}");
+            assert!(message.contains("mass"), "{message}");
+        }
+        other => panic!("expected the server's refusal, got {other}"),
+    }
+    assert!(waited >= Duration::from_millis(1500), "{waited:?}");
 }
 
 #[test]
@@ -363,6 +480,7 @@ fn a_not_found_stream_is_answered_with_synthesize_and_reopened() {
         v_x: 20.0,
         driver_torque: 0.5,
         driver_state: 0.8,
+        curvature: 0.0,
     };
     let local = dsas_control::PdcLaw::from_gain_set(&variant).evaluate(&input);
     let out = ctl.step(0, 0.0, &input).expect("served after Synthesize");

@@ -40,7 +40,7 @@ use dsas_control::canonical::canonical_bytes;
 use dsas_control::{GainSetId, Problem, ALGORITHM_VERSION};
 
 pub use gain_set::GainSetDecodeError;
-pub use step::StepDecodeError;
+pub use step::{fault_code, StepDecodeError};
 
 /// The id of `problem`'s gain set: the hash of [`ALGORITHM_VERSION`] and the problem's canonical bytes
 /// ([`GainSetId::derive`]). Problems equal field for field have the same id, whoever computes it.
@@ -58,8 +58,9 @@ pub const ROUTING_KEY_HEADER: &str = "dsas-routing-key";
 pub const PEER_FETCH_HEADER: &str = "dsas-peer-fetch";
 
 /// The routing key of every call about `problem`'s gain set: the id of its *Theorem 1 problem*
-/// (`dsas_control::retarget::theorem_problem`: the activity parameters of (11) at their defaults). A gain
-/// set derived from another by those parameters only shares its key, so both meet on the replica that ran
+/// (`dsas_control::retarget::theorem_problem`: the law-only parameters, i.e. the activity parameters of
+/// (11), the weighting (9) and the drag coefficients, at their defaults). A gain set derived from another
+/// by those parameters only shares its key, so both meet on the replica that ran
 /// their one synthesis (the server's single flight is keyed the same way).
 pub fn routing_key(problem: &Problem) -> GainSetId {
     gain_set_id(&dsas_control::retarget::theorem_problem(problem))

@@ -21,8 +21,9 @@ use std::net::SocketAddr;
 use std::sync::Mutex;
 use std::time::Duration;
 
-use dsas_control::recheck::recheck;
-use dsas_control::GainSet;
+use dsas_control::validate::validate;
+use dsas_control::verify::verify_gain_set;
+use dsas_control::{GainSet, ALGORITHM_VERSION};
 use dsas_gain_store::GainSetId;
 use dsas_proto::v1 as pb;
 use dsas_proto::v1::shared_control_client::SharedControlClient;
@@ -87,9 +88,9 @@ fn reason(e: impl std::fmt::Display) -> String {
 }
 
 /// The gain set `g` that a peer answered for `id`, if it is that gain set: its id is `id`, `id` is the
-/// content address of the problem it carries ([`gain_set_id`]), and it passes
-/// [`dsas_control::recheck::recheck`] (its certificate through the verification the synthesis runs
-/// before storing, and its law the certificate's). Returns what is to be stored and served.
+/// content address of the problem it carries ([`gain_set_id`]), the problem is valid, it is of this
+/// build's algorithm, and it passes [`verify_gain_set`] (its certificate and the gains it serves through
+/// the verification the synthesis runs before storing). Returns what is to be stored and served.
 pub fn check_answer(id: GainSetId, g: &pb::GainSet) -> Result<pb::GainSet, String> {
     if g.id != id.to_hex() {
         return Err(format!("answered gain set {:?}", g.id));
@@ -102,7 +103,20 @@ pub fn check_answer(id: GainSetId, g: &pb::GainSet) -> Result<pb::GainSet, Strin
             derived.to_hex()
         ));
     }
-    recheck(&cg).map_err(reason)?;
+    validate(&cg.problem).map_err(reason)?;
+    if cg.algorithm_version != ALGORITHM_VERSION {
+        return Err(format!(
+            "algorithm_version {:?} is not this build's {ALGORITHM_VERSION:?}",
+            cg.algorithm_version
+        ));
+    }
+    let v = verify_gain_set(&cg).map_err(reason)?;
+    if !v.passed {
+        return Err(format!(
+            "certificate failed verification: {}",
+            v.failures.join("; ")
+        ));
+    }
     let mut out = pb::GainSet::from(&cg);
     out.id = id.to_hex();
     Ok(out)

@@ -11,7 +11,26 @@ use tracing::info;
 use crate::core::{parse_id, Core};
 use crate::error::ServiceError;
 use crate::routing;
-use crate::step::StepStream;
+use crate::step::{StepStream, StepTimeouts};
+
+/// How long a Step stream refused before it starts (past `--max-step-streams`, or a malformed routing
+/// key) keeps its request side open after the answer (see [`refuse_step`]).
+const REFUSED_LINGER: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// `err` as the answer to a Step stream that is refused before it starts. Dropping the request stream
+/// with the answer makes h2 reset the stream (RST_STREAM) right behind the trailers, and a client still
+/// sending its first message may see the reset before the status. Keep the request side open a little
+/// (reading and dropping what arrives) so that the status is read first.
+fn refuse_step(request: Request<Streaming<pb::StepRequest>>, err: ServiceError) -> Status {
+    let mut inbound = request.into_inner();
+    tokio::spawn(async move {
+        let _ = tokio::time::timeout(REFUSED_LINGER, async {
+            while let Ok(Some(_)) = inbound.message().await {}
+        })
+        .await;
+    });
+    err.into()
+}
 
 /// The `dsas.v1.SharedControl` service over a [`Core`].
 #[derive(Debug)]
@@ -19,15 +38,25 @@ pub struct SharedControlService {
     core: Arc<Core>,
     step_slots: Arc<Semaphore>,
     max_step_streams: usize,
+    fault_ramp_rate: f64,
+    step_timeouts: StepTimeouts,
     shutdown: watch::Receiver<bool>,
 }
 
 impl SharedControlService {
-    pub fn new(core: Arc<Core>, max_step_streams: usize, shutdown: watch::Receiver<bool>) -> Self {
+    pub fn new(
+        core: Arc<Core>,
+        max_step_streams: usize,
+        fault_ramp_rate: f64,
+        step_timeouts: StepTimeouts,
+        shutdown: watch::Receiver<bool>,
+    ) -> Self {
         Self {
             core,
             step_slots: Arc::new(Semaphore::new(max_step_streams)),
             max_step_streams,
+            fault_ramp_rate,
+            step_timeouts,
             shutdown,
         }
     }
@@ -72,9 +101,9 @@ impl SharedControl for SharedControlService {
 
     async fn list_gain_sets(
         &self,
-        _request: Request<pb::ListGainSetsRequest>,
+        request: Request<pb::ListGainSetsRequest>,
     ) -> Result<Response<pb::ListGainSetsResponse>, Status> {
-        Ok(Response::new(self.core.list().await?))
+        Ok(Response::new(self.core.list(request.get_ref()).await?))
     }
 
     type StepStream = StepStream;
@@ -83,19 +112,25 @@ impl SharedControl for SharedControlService {
         &self,
         request: Request<Streaming<pb::StepRequest>>,
     ) -> Result<Response<Self::StepStream>, Status> {
-        let key = routing::key_of(request.metadata())?;
-        let slot = self.step_slots.clone().try_acquire_owned().map_err(|_| {
-            Status::from(ServiceError::Exhausted(format!(
+        let key = match routing::key_of(request.metadata()) {
+            Ok(k) => k,
+            Err(e) => return Err(refuse_step(request, e)),
+        };
+        let Ok(slot) = self.step_slots.clone().try_acquire_owned() else {
+            let e = ServiceError::Exhausted(format!(
                 "{} Step streams are open (limit --max-step-streams = {})",
                 self.max_step_streams, self.max_step_streams
-            )))
-        })?;
+            ));
+            return Err(refuse_step(request, e));
+        };
         Ok(Response::new(StepStream::new(
             self.core.clone(),
             request.into_inner(),
             key,
             slot,
+            self.fault_ramp_rate,
             self.shutdown.clone(),
+            self.step_timeouts,
         )))
     }
 }

@@ -1,45 +1,36 @@
-//! The Step stream: resolve the gain set once (from the first message), then evaluate the law per
-//! message with no store access and no lock. A safety stage before the law turns malformed samples
-//! into a zero-torque response with a `fault`; it never ends the stream.
+//! The Step stream: resolve the gain set once (from the first message), then pass every message through
+//! the stream's own safety stage (`dsas_control::safety::SafetyStage`: presence, finiteness and
+//! plausibility of the inputs, increasing `seq` and `t`, the premise range, finite outputs, the torque
+//! ramp on a fault) with no store access and no lock. A fault never ends the stream.
 
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::Arc;
 use std::task::{Context, Poll};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
+use dsas_control::safety::{Fault, FaultCode, SafetyStage};
 use dsas_proto::v1 as pb;
 use tokio::sync::{watch, OwnedSemaphorePermit};
 use tokio_stream::Stream;
 use tonic::{Status, Streaming};
 
 use crate::core::{parse_id, Core, ResolvedLaw};
-use crate::error::ServiceError;
+use crate::error::{inbound_status, ServiceError};
 use crate::metrics::Metrics;
 
-/// Server-side faults, checked before the law's own (non-finite and out-of-range inputs).
-pub const FAULT_STATE_MISSING: &str = "state: missing";
-pub const FAULT_T_NON_FINITE: &str = "t: non-finite value";
-pub const FAULT_OTHER_GAIN_SET: &str =
-    "gain_set_id: differs from the stream's gain set (open a new stream to switch)";
-
-/// One Step message through the safety stage and the law.
-pub fn evaluate(law: &ResolvedLaw, req: &pb::StepRequest) -> pb::StepResponse {
-    let server_fault =
-        if !req.gain_set_id.is_empty() && !req.gain_set_id.eq_ignore_ascii_case(&law.id) {
-            Some(FAULT_OTHER_GAIN_SET)
-        } else if !req.t.is_finite() {
-            Some(FAULT_T_NON_FINITE)
-        } else if req.state.is_none() {
-            Some(FAULT_STATE_MISSING)
-        } else {
-            None
-        };
-    let out = match (server_fault, req.law_input()) {
-        (None, Some(input)) => law.law.evaluate(&input),
-        _ => Default::default(),
+/// One Step message of the stream of gain set `id` through its safety stage and the law.
+pub fn evaluate(id: &str, stage: &mut SafetyStage, req: &pb::StepRequest) -> pb::StepResponse {
+    let out = if !req.gain_set_id.is_empty() && !req.gain_set_id.eq_ignore_ascii_case(id) {
+        stage.reject(
+            req.seq,
+            req.t,
+            Fault::new(FaultCode::GainSetMismatch, "gain_set_id"),
+        )
+    } else {
+        stage.step(req.seq, req.t, &req.sample())
     };
-    pb::StepResponse::from_law(req.seq, &out, server_fault)
+    pb::StepResponse::from_law(req.seq, &out)
 }
 
 type Resolve = Pin<
@@ -54,13 +45,59 @@ struct Running {
     inbound: Streaming<pb::StepRequest>,
     /// The first message, read while resolving, not yet answered.
     first: Option<pb::StepRequest>,
-    law: ResolvedLaw,
+    id: String,
+    stage: SafetyStage,
 }
 
 enum State {
     Resolving(Resolve),
     Running(Box<Running>),
     Done,
+}
+
+/// How long a Step stream waits for its client (`None`: forever).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepTimeouts {
+    /// For the first message (`--first-message-timeout-secs`).
+    pub first_message: Option<Duration>,
+    /// Between two messages (`--step-idle-timeout-secs`).
+    pub idle: Option<Duration>,
+}
+
+/// The idle timeout of a running stream. The timer is re-armed only when it fires (to the last
+/// message's time plus the timeout), so a message costs one clock read, not a timer reset.
+struct Idle {
+    limit: Duration,
+    last: tokio::time::Instant,
+    timer: Pin<Box<tokio::time::Sleep>>,
+}
+
+impl Idle {
+    fn new(limit: Duration) -> Self {
+        let last = tokio::time::Instant::now();
+        Self {
+            limit,
+            last,
+            timer: Box::pin(tokio::time::sleep_until(last + limit)),
+        }
+    }
+
+    /// Whether the stream has been idle for the whole limit (registers the waker otherwise).
+    fn expired(&mut self, cx: &mut Context<'_>) -> bool {
+        while self.timer.as_mut().poll(cx).is_ready() {
+            let due = self.last + self.limit;
+            if tokio::time::Instant::now() >= due {
+                return true;
+            }
+            self.timer.as_mut().reset(due);
+        }
+        false
+    }
+}
+
+fn timed_out(metrics: &Metrics, what: String) -> Status {
+    metrics.step_stream_timeouts.inc();
+    ServiceError::Deadline(what).into()
 }
 
 /// Keeps the active-stream gauge and the stream slot for the life of the stream.
@@ -79,7 +116,10 @@ impl Drop for Active {
 pub struct StepStream {
     state: State,
     metrics: Arc<Metrics>,
+    fault_ramp_rate: f64,
     shutdown: Pin<Box<dyn Future<Output = ()> + Send>>,
+    idle: Option<Idle>,
+    idle_limit: Option<Duration>,
     _active: Active,
 }
 
@@ -99,19 +139,36 @@ impl std::fmt::Debug for StepStream {
 impl StepStream {
     /// A stream that reads its first message, resolves the gain set it names, then answers every
     /// message. Errors of the first message end the stream with that status (`InvalidArgument`,
-    /// `NotFound`); so does a `routing_key` that is not the gain set's (`dsas-routing-key`).
+    /// `NotFound`), and so does a `routing_key` that is not the gain set's (`dsas-routing-key`); a client
+    /// that sends nothing for the [`StepTimeouts`] gets `DEADLINE_EXCEEDED`.
     pub fn new(
         core: Arc<Core>,
         mut inbound: Streaming<pb::StepRequest>,
         routing_key: Option<dsas_gain_store::GainSetId>,
         slot: OwnedSemaphorePermit,
+        fault_ramp_rate: f64,
         mut shutdown: watch::Receiver<bool>,
+        timeouts: StepTimeouts,
     ) -> Self {
         let metrics = core.metrics.clone();
         metrics.step_streams.inc();
         metrics.active_streams.inc();
         let resolve: Resolve = Box::pin(async move {
-            let first = inbound.message().await?.ok_or_else(|| {
+            let first = match timeouts.first_message {
+                Some(limit) => tokio::time::timeout(limit, inbound.message())
+                    .await
+                    .map_err(|_| {
+                        timed_out(
+                            &core.metrics,
+                            format!(
+                                "no first message within {} s (--first-message-timeout-secs)",
+                                limit.as_secs_f64()
+                            ),
+                        )
+                    })?,
+                None => inbound.message().await,
+            };
+            let first = first.map_err(inbound_status)?.ok_or_else(|| {
                 ServiceError::bad_request(
                     "gain_set_id",
                     "the stream ended before its first message, which must carry it",
@@ -132,9 +189,12 @@ impl StepStream {
         Self {
             state: State::Resolving(resolve),
             metrics: metrics.clone(),
+            fault_ramp_rate,
             shutdown: Box::pin(async move {
                 let _ = shutdown.wait_for(|s| *s).await;
             }),
+            idle: None,
+            idle_limit: timeouts.idle,
             _active: Active {
                 metrics,
                 _slot: slot,
@@ -168,10 +228,12 @@ impl Stream for StepStream {
                         return Poll::Ready(Some(Err(status)));
                     }
                     Poll::Ready(Ok((inbound, first, law))) => {
+                        this.idle = this.idle_limit.map(Idle::new);
                         this.state = State::Running(Box::new(Running {
                             inbound,
                             first: Some(first),
-                            law,
+                            id: law.id,
+                            stage: SafetyStage::new(law.law, this.fault_ramp_rate),
                         }));
                     }
                 },
@@ -179,11 +241,31 @@ impl Stream for StepStream {
                     let req = match run.first.take() {
                         Some(req) => req,
                         None => match Pin::new(&mut run.inbound).poll_next(cx) {
-                            Poll::Pending => return Poll::Pending,
-                            Poll::Ready(Some(Ok(req))) => req,
+                            Poll::Pending => {
+                                if let Some(idle) = &mut this.idle {
+                                    if idle.expired(cx) {
+                                        this.state = State::Done;
+                                        let what = format!(
+                                            "no message for {} s (--step-idle-timeout-secs)",
+                                            idle.limit.as_secs_f64()
+                                        );
+                                        return Poll::Ready(Some(Err(timed_out(
+                                            &this.metrics,
+                                            what,
+                                        ))));
+                                    }
+                                }
+                                return Poll::Pending;
+                            }
+                            Poll::Ready(Some(Ok(req))) => {
+                                if let Some(idle) = &mut this.idle {
+                                    idle.last = tokio::time::Instant::now();
+                                }
+                                req
+                            }
                             Poll::Ready(Some(Err(status))) => {
                                 this.state = State::Done;
-                                return Poll::Ready(Some(Err(status)));
+                                return Poll::Ready(Some(Err(inbound_status(status))));
                             }
                             Poll::Ready(None) => {
                                 this.state = State::Done;
@@ -191,16 +273,22 @@ impl Stream for StepStream {
                             }
                         },
                     };
-                    return Poll::Ready(Some(Ok(evaluate_with(&this.metrics, &run.law, &req))));
+                    let resp = evaluate_with(&this.metrics, &run.id, &mut run.stage, &req);
+                    return Poll::Ready(Some(Ok(resp)));
                 }
             }
         }
     }
 }
 
-fn evaluate_with(metrics: &Metrics, law: &ResolvedLaw, req: &pb::StepRequest) -> pb::StepResponse {
+fn evaluate_with(
+    metrics: &Metrics,
+    id: &str,
+    stage: &mut SafetyStage,
+    req: &pb::StepRequest,
+) -> pb::StepResponse {
     let t0 = Instant::now();
-    let resp = evaluate(law, req);
+    let resp = evaluate(id, stage, req);
     metrics.step_requests.inc();
     if !resp.fault.is_empty() {
         metrics.step_faults.inc();
@@ -213,73 +301,109 @@ fn evaluate_with(metrics: &Metrics, law: &ResolvedLaw, req: &pb::StepRequest) ->
 mod tests {
     use super::*;
     use dsas_control::gainset::Matrix;
+    use dsas_control::safety::DEFAULT_RAMP_RATE;
     use dsas_control::{GainSet, PdcLaw, Problem};
 
-    fn law() -> ResolvedLaw {
+    const ID: &str = "abababababababababababababababababababababababababababababababab";
+
+    fn stage() -> SafetyStage {
         let g = GainSet {
-            id: "ab".repeat(32),
+            id: ID.into(),
             problem: Problem::default(),
             gains: Matrix::from_fn(8, 6, |_, j| if j == 3 { -10.0 } else { 0.0 }),
             lyapunov_p: Matrix::from_fn(6, 6, |i, j| if i == j { 1.0 } else { 0.0 }),
             ..Default::default()
         };
-        ResolvedLaw {
-            id: g.id.clone(),
-            law: PdcLaw::from_gain_set(&g),
-        }
+        SafetyStage::new(PdcLaw::from_gain_set(&g), DEFAULT_RAMP_RATE)
     }
 
-    fn req(y_l: f64) -> pb::StepRequest {
+    fn req(seq: u64, y_l: f64) -> pb::StepRequest {
         pb::StepRequest {
             gain_set_id: String::new(),
-            seq: 7,
-            t: 0.1,
-            state: Some(pb::VehicleState {
-                y_l,
-                ..Default::default()
-            }),
-            v_x: 20.0,
-            driver_torque: 0.0,
-            driver_state: 1.0,
+            seq,
+            t: seq as f64 * 1e-3,
+            state: Some((&[0.0, 0.0, 0.0, y_l, 0.0, 0.0]).into()),
+            v_x: Some(20.0),
+            driver_torque: Some(0.0),
+            driver_state: Some(1.0),
+            curvature: None,
         }
     }
 
     #[test]
     fn a_good_sample_gets_the_law() {
-        let r = evaluate(&law(), &req(0.5));
-        assert_eq!(r.fault, "");
+        let r = evaluate(ID, &mut stage(), &req(7, 0.5));
+        assert_eq!(
+            (r.fault.as_str(), r.fault_code()),
+            ("", pb::FaultCode::None)
+        );
         assert_eq!(r.seq, 7);
         assert_eq!(r.memberships.len(), 8);
         assert!((r.u - -5.0).abs() < 1e-12, "{r:?}");
-        assert!(r.assist_torque != 0.0 && !r.saturated);
+        assert!(r.assist_torque != 0.0 && !r.saturated && !r.ramping);
         assert!(r.in_invariant_set && (r.lyapunov - 0.25).abs() < 1e-12);
     }
 
     #[test]
-    fn bad_samples_get_zero_torque_and_a_fault() {
-        let l = law();
-        let r = evaluate(&l, &req(f64::NAN));
+    fn bad_samples_get_a_coded_fault_and_no_torque() {
+        let code = |q: &pb::StepRequest| {
+            let r = evaluate(ID, &mut stage(), q);
+            assert_eq!(r.assist_torque, 0.0, "{r:?}");
+            (r.fault_code(), r.fault_field, r.fault)
+        };
         assert_eq!(
-            (r.assist_torque, r.fault.as_str()),
-            (0.0, "state: non-finite value")
+            code(&req(1, f64::NAN)),
+            (
+                pb::FaultCode::NonFiniteInput,
+                "state.y_l".into(),
+                "state.y_l: non-finite value".into()
+            )
         );
-        let mut q = req(0.1);
-        q.v_x = 100.0;
-        assert!(evaluate(&l, &q).fault.starts_with("v_x: outside"));
-        q = req(0.1);
+        let mut q = req(1, 0.1);
+        q.v_x = Some(100.0);
+        assert_eq!(code(&q).0, pb::FaultCode::ImplausibleInput);
+        q.v_x = Some(30.0);
+        assert_eq!(code(&q).0, pb::FaultCode::SpeedOutsidePremise);
+        q = req(1, 0.1);
         q.state = None;
-        assert_eq!(evaluate(&l, &q).fault, FAULT_STATE_MISSING);
-        q = req(0.1);
-        q.t = f64::INFINITY;
-        assert_eq!(evaluate(&l, &q).fault, FAULT_T_NON_FINITE);
-        q = req(0.1);
-        q.gain_set_id = "cd".repeat(32);
-        assert_eq!(evaluate(&l, &q).fault, FAULT_OTHER_GAIN_SET);
-        q.gain_set_id = "AB".repeat(32);
         assert_eq!(
-            evaluate(&l, &q).fault,
+            code(&q).1,
+            "state.v_y",
+            "an absent state: its first entry is missing"
+        );
+        q = req(1, 0.1);
+        q.driver_state = None;
+        assert_eq!(
+            code(&q),
+            (
+                pb::FaultCode::MissingInput,
+                "driver_state".into(),
+                "driver_state: missing".into()
+            )
+        );
+        q = req(1, 0.1);
+        q.t = f64::INFINITY;
+        assert_eq!(code(&q).1, "t");
+        q = req(1, 0.1);
+        q.gain_set_id = "cd".repeat(32);
+        assert_eq!(code(&q).0, pb::FaultCode::GainSetMismatch);
+        q.gain_set_id = ID.to_uppercase();
+        assert_eq!(
+            evaluate(ID, &mut stage(), &q).fault,
             "",
             "the same id in upper case is fine"
         );
+    }
+
+    #[test]
+    fn a_repeated_sample_is_stale_and_ramps() {
+        let mut st = stage();
+        // u = -14 N m: more than the 5 N m one stale sample takes off (50 N m/s over 0.1 s).
+        let first = evaluate(ID, &mut st, &req(1, 1.4));
+        assert!(first.assist_torque.abs() > 10.0, "{first:?}");
+        let again = evaluate(ID, &mut st, &req(1, 1.4));
+        assert_eq!(again.fault_code(), pb::FaultCode::StaleSample);
+        assert!(again.ramping, "{again:?}");
+        assert!((again.assist_torque.abs() - (first.assist_torque.abs() - 5.0)).abs() < 1e-12);
     }
 }

@@ -157,7 +157,7 @@ async fn a_peer_answering_a_tampered_gain_set_is_ignored_and_logged() {
     assert_eq!(b.metric("dsas_peer_fills_total"), 0.0);
     let log = b.log_text();
     assert!(
-        log.contains("peer's answer rejected") && log.contains("the gains or P served"),
+        log.contains("peer's answer rejected") && log.contains("(22): K_i = V_i X^-1"),
         "{log}"
     );
 }
