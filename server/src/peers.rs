@@ -145,7 +145,7 @@ impl std::fmt::Debug for Peers {
 
 /// What one peer said.
 enum Reply {
-    Found(pb::GainSet),
+    Found(Box<pb::GainSet>),
     Missing,
     Failed(String),
 }
@@ -243,7 +243,7 @@ impl Peers {
         let mut client = SharedControlClient::new(channel);
         match tokio::time::timeout(timeout, client.get_gain_set(req)).await {
             Err(_) => Reply::Failed(format!("no answer within {timeout:?}")),
-            Ok(Ok(r)) => Reply::Found(r.into_inner()),
+            Ok(Ok(r)) => Reply::Found(Box::new(r.into_inner())),
             Ok(Err(s)) if s.code() == Code::NotFound => Reply::Missing,
             Ok(Err(s)) => Reply::Failed(format!("{:?}: {}", s.code(), s.message())),
         }
