@@ -183,12 +183,8 @@ impl Remote {
         );
         let answer = match timeout {
             None => self.rt.block_on(c.synthesize(req)),
-            Some(t) => self
-                .rt
-                .block_on(tokio::time::timeout(t, c.synthesize(req)))
-                .unwrap_or_else(|_| {
-                    Err(Status::deadline_exceeded(format!("no answer within {t:?}")))
-                }),
+            // A late answer is `ClientError::Timeout`; the server's status is mapped below.
+            Some(t) => self.within(t, async { Ok(c.synthesize(req).await) })?,
         };
         let resp = match answer {
             Ok(r) => r.into_inner(),
