@@ -71,6 +71,10 @@ pub mod defaults {
     pub const MEMORY_TRIM_SECS: f64 = 5.0;
     /// `--fault-ramp-rate`, N m/s (the safety stage's default).
     pub const FAULT_RAMP_RATE: f64 = dsas_control::safety::DEFAULT_RAMP_RATE;
+    /// `--peer-timeout-ms`.
+    pub const PEER_TIMEOUT_MS: u64 = 500;
+    /// `--peer-copies`.
+    pub const PEER_COPIES: usize = 1;
 }
 
 /// `--log-format`.
@@ -206,6 +210,24 @@ pub struct Config {
     /// to zero at this rate (and back to the law's after the fault), never a step.
     #[arg(long, env = "DSAS_FAULT_RAMP_RATE", default_value_t = defaults::FAULT_RAMP_RATE, value_parser = positive_rate)]
     pub fault_ramp_rate: f64,
+
+    /// Other replicas to fetch a missing gain set from before synthesising it (`http://HOST:PORT`,
+    /// comma-separated; a host name stands for every address it resolves to, resolved on each miss).
+    #[arg(long, env = "DSAS_PEERS", value_delimiter = ',')]
+    pub peers: Vec<String>,
+
+    /// This replica's own address among --peers (`HOST:PORT`), never asked.
+    #[arg(long, env = "DSAS_PEER_SELF")]
+    pub peer_self: Option<String>,
+
+    /// How long one peer may take to answer (connecting included), ms; all are asked at once.
+    #[arg(long, env = "DSAS_PEER_TIMEOUT_MS", default_value_t = defaults::PEER_TIMEOUT_MS)]
+    pub peer_timeout_ms: u64,
+
+    /// After a synthesis, on how many peers a copy is made (they fill it from this replica), so that
+    /// the gain set outlives this replica; 0: none.
+    #[arg(long, env = "DSAS_PEER_COPIES", default_value_t = defaults::PEER_COPIES)]
+    pub peer_copies: usize,
 }
 
 impl Default for Config {
@@ -236,6 +258,10 @@ impl Default for Config {
             strict_store: false,
             memory_trim_secs: defaults::MEMORY_TRIM_SECS,
             log_format: LogFormat::Text,
+            peers: Vec::new(),
+            peer_self: None,
+            peer_timeout_ms: defaults::PEER_TIMEOUT_MS,
+            peer_copies: defaults::PEER_COPIES,
         }
     }
 }
@@ -253,6 +279,10 @@ impl Config {
         self.max_concurrent_syntheses
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
             .max(1)
+    }
+
+    pub fn peer_timeout(&self) -> Duration {
+        Duration::from_millis(self.peer_timeout_ms.max(1))
     }
 
     pub fn shutdown_grace(&self) -> Duration {
@@ -352,6 +382,10 @@ impl fmt::Debug for Config {
             .field("max_store_bytes", &self.max_store_bytes)
             .field("strict_store", &self.strict_store)
             .field("log_format", &self.log_format)
+            .field("peers", &self.peers)
+            .field("peer_self", &self.peer_self)
+            .field("peer_timeout_ms", &self.peer_timeout_ms)
+            .field("peer_copies", &self.peer_copies)
             .finish()
     }
 }

@@ -31,7 +31,9 @@ pub mod core;
 pub mod error;
 pub mod memory;
 pub mod metrics;
+pub mod peers;
 pub mod process;
+pub mod routing;
 pub mod service;
 pub mod step;
 pub mod transport;
@@ -195,11 +197,21 @@ async fn serve_announced(
 
     let metrics = Arc::new(Metrics::new());
     let (store_tx, store_rx) = watch::channel(StoreState::Opening);
-    let core = Core::new(
+    let token = config.auth_token().map_err(ServerError::Config)?;
+    let peers = peers::Peers::new(
+        &config.peers,
+        config.peer_self.as_deref(),
+        config.peer_timeout(),
+        config.peer_copies,
+        token.as_deref(),
+    )
+    .map_err(ServerError::Config)?;
+    let core = Core::with_peers(
         store_rx,
         config.max_concurrent_syntheses(),
         config.max_pending_syntheses,
         metrics.clone(),
+        peers,
     );
     let (drain_tx, drain_rx) = watch::channel(false);
 
@@ -214,7 +226,6 @@ async fn serve_announced(
     let reflection_v1 = reflection().build_v1()?;
     let reflection_v1alpha = reflection().build_v1alpha()?;
 
-    let token = config.auth_token().map_err(ServerError::Config)?;
     let auth = BearerAuth::new(token.as_deref());
     let timeouts = StepTimeouts {
         first_message: config.first_message_timeout(),

@@ -10,11 +10,27 @@ use tracing::info;
 
 use crate::core::{parse_id, Core};
 use crate::error::ServiceError;
+use crate::routing;
 use crate::step::{StepStream, StepTimeouts};
 
-/// How long a Step stream refused past `--max-step-streams` keeps its request side open after the
-/// `RESOURCE_EXHAUSTED` answer (see [`SharedControlService::step`]).
+/// How long a Step stream refused before it starts (past `--max-step-streams`, or a malformed routing
+/// key) keeps its request side open after the answer (see [`refuse_step`]).
 const REFUSED_LINGER: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// `err` as the answer to a Step stream that is refused before it starts. Dropping the request stream
+/// with the answer makes h2 reset the stream (RST_STREAM) right behind the trailers, and a client still
+/// sending its first message may see the reset before the status. Keep the request side open a little
+/// (reading and dropping what arrives) so that the status is read first.
+fn refuse_step(request: Request<Streaming<pb::StepRequest>>, err: ServiceError) -> Status {
+    let mut inbound = request.into_inner();
+    tokio::spawn(async move {
+        let _ = tokio::time::timeout(REFUSED_LINGER, async {
+            while let Ok(Some(_)) = inbound.message().await {}
+        })
+        .await;
+    });
+    err.into()
+}
 
 /// The `dsas.v1.SharedControl` service over a [`Core`].
 #[derive(Debug)]
@@ -53,7 +69,8 @@ impl SharedControl for SharedControlService {
         request: Request<pb::SynthesizeRequest>,
     ) -> Result<Response<pb::SynthesizeResponse>, Status> {
         let t0 = std::time::Instant::now();
-        let r = self.core.synthesize(request.get_ref()).await;
+        let key = routing::key_of(request.metadata())?;
+        let r = self.core.synthesize(request.get_ref(), key).await;
         match &r {
             Ok((g, cached)) => info!(
                 gain_set_id = %g.id,
@@ -75,8 +92,10 @@ impl SharedControl for SharedControlService {
         request: Request<pb::GetGainSetRequest>,
     ) -> Result<Response<pb::GainSet>, Status> {
         let id = parse_id("id", &request.get_ref().id)?;
+        let key = routing::key_of(request.metadata())?;
+        let from_peer = routing::is_peer_fetch(request.metadata());
         Ok(Response::new(Arc::unwrap_or_clone(
-            self.core.get(id).await?,
+            self.core.get(id, key, from_peer).await?,
         )))
     }
 
@@ -93,27 +112,21 @@ impl SharedControl for SharedControlService {
         &self,
         request: Request<Streaming<pb::StepRequest>>,
     ) -> Result<Response<Self::StepStream>, Status> {
+        let key = match routing::key_of(request.metadata()) {
+            Ok(k) => k,
+            Err(e) => return Err(refuse_step(request, e)),
+        };
         let Ok(slot) = self.step_slots.clone().try_acquire_owned() else {
-            // Dropping the request stream with the answer makes h2 reset the stream (RST_STREAM)
-            // right behind the trailers, and a client still sending its first message may see the
-            // reset before the status. Keep the request side open a little (reading and dropping
-            // what arrives) so that the status is read first.
-            let mut inbound = request.into_inner();
-            tokio::spawn(async move {
-                let _ = tokio::time::timeout(REFUSED_LINGER, async {
-                    while let Ok(Some(_)) = inbound.message().await {}
-                })
-                .await;
-            });
-            return Err(ServiceError::Exhausted(format!(
+            let e = ServiceError::Exhausted(format!(
                 "{} Step streams are open (limit --max-step-streams = {})",
                 self.max_step_streams, self.max_step_streams
-            ))
-            .into());
+            ));
+            return Err(refuse_step(request, e));
         };
         Ok(Response::new(StepStream::new(
             self.core.clone(),
             request.into_inner(),
+            key,
             slot,
             self.fault_ramp_rate,
             self.shutdown.clone(),

@@ -74,12 +74,7 @@ declare -A CID=() METRICS=()
 PROXY=
 PROXY_GRPC=
 PROXY_MONITOR=
-# find_replica NAME: its container and metrics URL (again after it is replaced).
-find_replica() {
-  CID[$1]=$(ct_cid "$1")
-  [ -n "${CID[$1]}" ] || fail "no container for $1"
-  METRICS[$1]="http://$(ct_port "${CID[$1]}" 9464)/metrics"
-}
+find_replica() { ct_find_replica "$@"; }
 # counts METRIC: the metric of each replica, in REPLICAS order ("-" for one that cannot be read, and
 # for the replica PAUSED, which would only time out).
 PAUSED=
@@ -92,27 +87,8 @@ counts() {
   done
   echo "${out[*]}"
 }
-# state NAME: the proxy's view of replica NAME from its CSV statistics, "status check_status": "UP L7OK";
-# "DOWN L7RSP" (a wrong answer), "DOWN L7TOUT" (none), "DOWN L4CON" (refused); "MAINT (resolution)"
-# for a name that does not resolve; "UP 1/2 ..." and "DOWN 1/2 ..." on the way.
-state() {
-  curl -fsS --max-time 5 "http://$PROXY_MONITOR/stats;csv" 2>/dev/null |
-    awk -F, -v s="$1" '$1 == "replicas" && $2 == s { print $18 ($37 == "" ? "" : " " $37) }'
-}
-# wait_state NAME REGEX SECONDS: until the proxy's view of NAME matches the extended REGEX; prints the
-# seconds it took.
-wait_state() {
-  local t0 deadline st
-  t0=$(date +%s.%N)
-  deadline=$(( $(date +%s) + $3 ))
-  while :; do
-    st=$(state "$1")
-    [[ ! $st =~ $2 ]] || break
-    [ "$(date +%s)" -lt "$deadline" ] || fail "the proxy shows $1 as '$st' after $3 s, not $2"
-    sleep 0.1
-  done
-  awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }'
-}
+state() { ct_proxy_state "$@"; }
+wait_state() { ct_wait_proxy_state "$@"; }
 # call [grpcurl options] METHOD: one call through the proxy, the proto from the repository (no reflection
 # round trip, so the call is one request).
 call() {
@@ -149,9 +125,13 @@ owner() {
   [ -n "$found" ] || fail "key ${1:-(none)}: $2 probes counted as ${before[*]} -> ${after[*]} over ${REPLICAS[*]}"
   echo "$found"
 }
-# The keys: gain-set ids in form (64 hex digits), as clients are to send them (deploy/README.md).
-KEYS=()
-for i in $(seq -w 1 12); do KEYS+=("$(printf 'key %s' "$i" | sha256sum | cut -c1-64)"); done
+# The keys: gain-set ids in form (64 hex digits), as clients send them (deploy/README.md). The first is
+# the real key of the one-tau_1 design synthesised below (`dsas key`: a server checks the header of a
+# call against its request); the probes are rejected before that check.
+echo '{"design": {"tau1Candidates": [0.5]}}' >"$OUT/one-tau.json"
+KEYS=("$("$BIN_DIR/dsas" key --problem "$OUT/one-tau.json" | head -1)")
+[[ ${KEYS[0]} =~ ^[0-9a-f]{64}$ ]] || fail "dsas key printed '${KEYS[0]}'"
+for i in $(seq -w 2 12); do KEYS+=("$(printf 'key %s' "$i" | sha256sum | cut -c1-64)"); done
 declare -A HOME_OF=()
 # owners N: the owner of every key (N probes each) into OWNER_OF, and a one-line tally into TALLY.
 declare -A OWNER_OF=()
@@ -170,16 +150,7 @@ owners() {
 }
 
 # --- replicas, then the proxy -------------------------------------------------------------------------
-log "starting project $PROJECT: ${REPLICAS[*]}"
-compose up -d --no-build "${REPLICAS[@]}" >/dev/null 2>&1 || fail "docker-compose up replicas"
-for r in "${REPLICAS[@]}"; do find_replica "$r"; done
-for r in "${REPLICAS[@]}"; do ct_wait_healthy "${CID[$r]}" 60; done
-compose up -d --no-build --no-deps server >/dev/null 2>&1 || fail "docker-compose up server (the proxy)"
-PROXY=$(ct_cid server)
-[ -n "$PROXY" ] || fail "no proxy container"
-PROXY_GRPC=$(ct_port "$PROXY" 50051)
-PROXY_MONITOR=$(ct_port "$PROXY" 9464)
-for r in "${REPLICAS[@]}"; do wait_state "$r" "^UP L7OK$" 30 >/dev/null; done
+ct_replicas_up
 code=$(curl -s -o /dev/null -w '%{http_code}' --max-time 5 "http://$PROXY_MONITOR/healthz")
 [ "$code" = 200 ] || fail "proxy /healthz answered $code"
 pass "proxy at $PROXY_GRPC: ${REPLICAS[*]} UP by the grpc.health.v1 check (L7OK), /healthz 200"
