@@ -158,10 +158,18 @@ ct_wait_healthy() {
 
 # ct_host_synth_start D PROBLEM_JSON: OUT/problem-D.json, and its gain set synthesised on the host in the
 # background into OUT/gain-set-D.json (SYNTH_PID[D]); ct_host_synth_wait D fails if that synthesis did.
+# The host synthesis runs without the caller's OpenBLAS variables (OPENBLAS_CORETYPE, ...), which do not
+# reach the containers: a synthesis is bit for bit the same only with the same BLAS kernels (this machine
+# sets OPENBLAS_CORETYPE=Haswell; left to detect the CPU, OpenBLAS takes its SkylakeX kernels here, and the
+# gamma of design a moves from 5.458680e-2 to 5.458707e-2: docs/theorem1.md, "Reproducibility").
 declare -A SYNTH_PID=()
 ct_host_synth_start() {
+  local unset=() v
+  for v in $(compgen -e); do
+    case $v in OPENBLAS_* | GOTO_* | OMP_*) unset+=(-u "$v") ;; esac
+  done
   echo "$2" >"$OUT/problem-$1.json"
-  "$BIN_DIR/dsas" synth --local --problem "$OUT/problem-$1.json" --out "$OUT/gain-set-$1.json" \
+  env "${unset[@]}" "$BIN_DIR/dsas" synth --local --problem "$OUT/problem-$1.json" --out "$OUT/gain-set-$1.json" \
     >"$OUT/host-synth-$1.log" 2>&1 &
   SYNTH_PID[$1]=$!
 }
