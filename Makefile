@@ -37,6 +37,7 @@ test: deps lint
 	$(PROXY_CONFIG_SYNC)
 	tests/containers/e2e.sh
 	tests/containers/replicas.sh
+	tests/containers/failover.sh
 
 lint:
 	cargo fmt --all -- --check
@@ -58,7 +59,7 @@ container-test: deps
 	cargo build --workspace --all-targets
 	tests/containers/e2e.sh
 
-# Issue 12, phase 1, also the last step of `make test`: three replicas behind HAProxy
+# Issue 12, phase 1, also a step of `make test`: three replicas behind HAProxy
 # (tests/containers/replicas.sh: routing by key, a replica killed, NOT_SERVING, replaced, paused; about
 # 1.5 to 2.5 minutes). DSAS_REPLICAS_BENCH=1 adds Step through the proxy against direct.
 replicas-test: deps
@@ -66,8 +67,8 @@ replicas-test: deps
 	cargo build --workspace --all-targets
 	tests/containers/replicas.sh
 
-# Issue 12, phase 2 (not yet in `make test`: it has not completed a run yet): three replicas, peers of each other, behind HAProxy and
-# sixteen simulators over four designs, every call with its routing key (tests/containers/failover.sh:
+# Issue 12, phase 2, also the last step of `make test`: three replicas, peers of each other, behind
+# HAProxy and sixteen simulators over four designs, every call with its routing key (tests/containers/failover.sh:
 # 4 syntheses in all, one replica per design, a replica killed mid-run, its designs served by their new
 # owners from a peer copy or fill with 0 syntheses, a late client cached).
 failover-test: deps
