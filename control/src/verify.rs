@@ -312,7 +312,10 @@ pub fn verify(
 }
 
 /// Re-verify a gain set from its own data: the instance rebuilt from its problem at its `tau_1` and
-/// disturbance bounds, its certificate and its gains `K_i` (those the Step law uses) through [`verify`].
+/// disturbance bounds, its certificate and its gains `K_i` (those the Step law uses) through [`verify`];
+/// besides, the `P` it serves (the Step's `x'Px`) must be the inverse of the certificate's `X` (16)
+/// (`|P X - I|` at most [`P_INVERSE_TOLERANCE`] entrywise), its `gamma` the certificate's and its
+/// `output_bound` `sqrt(gamma)`.
 /// What the server runs before it caches a gain set it did not synthesise itself.
 pub fn verify_gain_set(g: &crate::GainSet) -> Result<Verification, crate::ControlError> {
     use crate::gainset::Matrix;
@@ -369,12 +372,39 @@ pub fn verify_gain_set(g: &crate::GainSet) -> Result<Verification, crate::Contro
         tau_2_channels: c.tau2_channels.clone(),
         gamma: Some(c.gamma),
     };
+    shape(&g.lyapunov_p, 6, 6, "lyapunov_p")?;
     let inst = instance(&g.problem, g.tau1, &Bounds::of(g), Objective::Gamma);
-    Ok(verify(
+    let mut v = verify(
         &inst,
         &g.problem.vehicle,
         &g.problem.driver,
         &cert,
         &rows(&g.gains),
-    ))
+    );
+    let p = Matrix6::from_fn(|i, j| g.lyapunov_p.get(i, j));
+    let off = (p * cert.x - Matrix6::identity()).amax();
+    if off.is_nan() || off > P_INVERSE_TOLERANCE {
+        v.failures.push(format!(
+            "(16): |P X - I| = {off:.3e} > {P_INVERSE_TOLERANCE:.0e}"
+        ));
+    }
+    if g.gamma.to_bits() != c.gamma.to_bits() {
+        v.failures.push(format!(
+            "gamma {:e} is not the certificate's {:e}",
+            g.gamma, c.gamma
+        ));
+    }
+    if g.output_bound.to_bits() != g.gamma.sqrt().to_bits() {
+        v.failures.push(format!(
+            "output_bound {:e} is not sqrt(gamma) {:e}",
+            g.output_bound,
+            g.gamma.sqrt()
+        ));
+    }
+    v.passed = v.failures.is_empty();
+    Ok(v)
 }
+
+/// How far `P X` of a gain set may be from the identity, entrywise: P = X^-1 in f64 is exact to about
+/// `cond(X)` x 1e-16, i.e. 1e-11 for the designs here.
+pub const P_INVERSE_TOLERANCE: f64 = 1e-6;
