@@ -76,6 +76,16 @@ failover-test: deps
 	cargo build --workspace --all-targets
 	tests/containers/failover.sh
 
+# Issue 12's scaling figure (a benchmark, not in `make test`; about 6 minutes): how many simulators at
+# 1 kHz one replica on one CPU carries directly, and 1, 2, 3 replicas through the proxy
+# (tests/containers/scaling.sh; BENCHMARKS.md). SCALING_BIN_DIR=target/release for release binaries.
+SCALING_BIN_DIR ?= target/debug
+.PHONY: scaling-bench
+scaling-bench: deps
+	$(PROXY_CONFIG_SYNC)
+	$(if $(filter target/release,$(SCALING_BIN_DIR)),cargo build --release -p dsas-server -p dsas-client,cargo build --workspace --all-targets)
+	DSAS_SCALING_BIN_DIR=$(SCALING_BIN_DIR) tests/containers/scaling.sh
+
 # The Kubernetes ConfigMap of the proxy carries deploy/haproxy/haproxy.cfg verbatim.
 PROXY_CONFIG_SYNC = $(PY) tools/configmap_sync.py deploy/k8s/dsas-proxy.yaml dsas-proxy haproxy.cfg \
 	deploy/haproxy/haproxy.cfg

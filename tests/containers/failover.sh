@@ -89,17 +89,6 @@ done
 log "host syntheses done: ${ID[a]:0:8} ${ID[b]:0:8} ${ID[c]:0:8} ${ID[d]:0:8}"
 
 # --- helpers ------------------------------------------------------------------------------------------
-# total METRIC REPLICA...: the sum of METRIC over the replicas named (fails if one cannot be read).
-total() {
-  local m=$1 r v s=0
-  shift
-  for r in "$@"; do
-    v=$(ct_metric "${METRICS[$r]}" "$m")
-    [ -n "$v" ] || fail "$m of $r cannot be read"
-    s=$((s + v))
-  done
-  echo $s
-}
 # placement SINCE REPLICA...: "ID REPLICA COUNT" for every Step stream resolved on the replicas named
 # since the time SINCE (docker logs --since), one line per design and replica.
 placement() {
@@ -143,7 +132,7 @@ wait_streams() {
   local n=$1 deadline=$(( $(date +%s) + $2 )) k=0 active
   shift 2
   while :; do
-    active=$(total dsas_active_streams "$@")
+    active=$(ct_total dsas_active_streams "$@")
     [ "$active" -lt "$n" ] || return 0
     [ $(( k++ % 8 )) != 7 ] || [ "$(running_sims)" = "${#SIMS[@]}" ] || sim_failure "a simulator ended early"
     [ "$(date +%s)" -lt "$deadline" ] || fail "$active of $n Step streams on $* after $2 s"
@@ -164,13 +153,13 @@ done
 log "started ${#SIMS[@]} simulators (4 per design), wind-gust at ${REALTIME}x real time"
 t=$(date +%s)
 wait_streams 16 240 "${REPLICAS[@]}"
-syn=$(total dsas_syntheses_total "${REPLICAS[@]}")
+syn=$(ct_total dsas_syntheses_total "${REPLICAS[@]}")
 [ "$syn" = 4 ] || fail "dsas_syntheses_total over the replicas = $syn, expected 4"
-[ "$(total dsas_synthesis_failures_total "${REPLICAS[@]}")" = 0 ] || fail "synthesis failures"
+[ "$(ct_total dsas_synthesis_failures_total "${REPLICAS[@]}")" = 0 ] || fail "synthesis failures"
 before=$(placement "$t_start" "${REPLICAS[@]}")
 owners=$(one_replica_per_design "$before") || fail "placement before the kill: $owners"
 declare -A SYN_OF=() OWNER=()
-for r in "${REPLICAS[@]}"; do SYN_OF[$r]=$(total dsas_syntheses_total "$r"); done
+for r in "${REPLICAS[@]}"; do SYN_OF[$r]=$(ct_total dsas_syntheses_total "$r"); done
 for p in $owners; do OWNER[${p%=*}]=${p#*=}; done
 for r in "${REPLICAS[@]}"; do
   n=0
@@ -181,11 +170,11 @@ pass "16 Step streams $(( $(date +%s) - t )) s after the start; exactly 4 synthe
 
 # The copies (one per synthesis, made in the background) before the kill.
 deadline=$(( $(date +%s) + 30 ))
-until [ "$(total dsas_peer_copies_total "${REPLICAS[@]}")" -ge 4 ]; do
-  [ "$(date +%s)" -lt "$deadline" ] || fail "only $(total dsas_peer_copies_total "${REPLICAS[@]}") of 4 peer copies after 30 s"
+until [ "$(ct_total dsas_peer_copies_total "${REPLICAS[@]}")" -ge 4 ]; do
+  [ "$(date +%s)" -lt "$deadline" ] || fail "only $(ct_total dsas_peer_copies_total "${REPLICAS[@]}") of 4 peer copies after 30 s"
   sleep 0.25
 done
-fills0=$(total dsas_peer_fills_total "${REPLICAS[@]}")
+fills0=$(ct_total dsas_peer_fills_total "${REPLICAS[@]}")
 pass "each synthesis copied to one peer (dsas_peer_copies_total 4; peer fills $fills0)"
 
 # --- kill the replica with the most designs ------------------------------------------------------------
@@ -197,8 +186,8 @@ survivors=()
 for r in "${REPLICAS[@]}"; do [ "$r" = "$VICTIM" ] || survivors+=("$r"); done
 moved=()
 for d in "${DESIGNS[@]}"; do [ "${OWNER[$d]}" != "$VICTIM" ] || moved+=("$d"); done
-fills_before=$(total dsas_peer_fills_total "${survivors[@]}")
-syn_before=$(total dsas_syntheses_total "${survivors[@]}")
+fills_before=$(ct_total dsas_peer_fills_total "${survivors[@]}")
+syn_before=$(ct_total dsas_syntheses_total "${survivors[@]}")
 sleep 2
 t_kill=$(date -u +%Y-%m-%dT%H:%M:%S.%NZ)
 docker kill "${CID[$VICTIM]}" >/dev/null
@@ -207,7 +196,7 @@ log "docker kill $VICTIM (designs ${moved[*]})"
 wait_streams 16 90 "${survivors[@]}"
 back=$(awk -v a="$k0" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
 [ "$(running_sims)" = "${#SIMS[@]}" ] || sim_failure "a simulator died with $VICTIM"
-[ "$(total dsas_syntheses_total "${survivors[@]}")" = "$syn_before" ] || fail "a synthesis after the kill"
+[ "$(ct_total dsas_syntheses_total "${survivors[@]}")" = "$syn_before" ] || fail "a synthesis after the kill"
 after=$(placement "$t_kill" "${survivors[@]}")
 now=$(one_replica_per_design "$after") || fail "placement after the kill: $now"
 for p in $now; do
@@ -221,7 +210,7 @@ done
 for d in "${moved[@]}"; do
   [ "${OWNER[$d]}" != "$VICTIM" ] || fail "design $d: no stream re-opened after the kill ($now)"
 done
-fills=$(( $(total dsas_peer_fills_total "${survivors[@]}") - fills_before ))
+fills=$(( $(ct_total dsas_peer_fills_total "${survivors[@]}") - fills_before ))
 # What a fill costs against a synthesis: the replicas' own histograms (sum / count, ms).
 mean_ms() {
   local sum=0 count=0 r v
@@ -241,7 +230,7 @@ pass "all 16 streams back on ${survivors[*]} $back s after the kill, 0 new synth
 grep -q "from the server's store" "$OUT/late.err" || { cat "$OUT/late.err" >&2; fail "the late client was not answered from a store"; }
 [ "$(python3 -c 'import json, sys; print(json.load(open(sys.argv[1]))["id"])' "$OUT/late.json")" = "${ID[${moved[0]}]}" ] \
   || fail "the late client got another gain set"
-[ "$(total dsas_syntheses_total "${survivors[@]}")" = "$syn_before" ] || fail "a synthesis for the late client"
+[ "$(ct_total dsas_syntheses_total "${survivors[@]}")" = "$syn_before" ] || fail "a synthesis for the late client"
 pass "a late client for design ${moved[0]} through the proxy: cached (from the store of its key's owner), the host's id, 0 syntheses"
 
 # --- the end of the run -------------------------------------------------------------------------------
@@ -250,7 +239,7 @@ timeout 240 docker wait "${SIM[@]}" >/dev/null || sim_failure "simulators still 
 for s in "${SIMS[@]}"; do
   [ "$(docker inspect -f '{{.State.ExitCode}}' "${SIM[$s]}")" = 0 ] || sim_failure "$s exited non-zero"
 done
-[ "$(total dsas_syntheses_total "${survivors[@]}")" = "$syn_before" ] || fail "a synthesis during the run"
+[ "$(ct_total dsas_syntheses_total "${survivors[@]}")" = "$syn_before" ] || fail "a synthesis during the run"
 pass "all 16 simulators exited 0; 4 syntheses in all"
 
 victims=()

@@ -184,6 +184,19 @@ ct_find_replica() {
   METRICS[$1]="http://$(ct_port "${CID[$1]}" 9464)/metrics"
 }
 
+# ct_total METRIC REPLICA...: the sum of METRIC over the replicas named, from METRICS[REPLICA] (fails if
+# one cannot be read).
+ct_total() {
+  local m=$1 r v s=0
+  shift
+  for r in "$@"; do
+    v=$(ct_metric "${METRICS[$r]}" "$m")
+    [ -n "$v" ] || fail "$m of $r cannot be read"
+    s=$((s + v))
+  done
+  echo $s
+}
+
 # ct_replicas_up: the replicas REPLICAS started and healthy, then the proxy (service "server"): PROXY,
 # PROXY_GRPC, PROXY_MONITOR, every replica UP L7OK by its check.
 ct_replicas_up() {
