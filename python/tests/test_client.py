@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import socket
+import subprocess
 import time
 from concurrent import futures
 
@@ -15,7 +18,7 @@ import dsas
 from dsas.v1 import shared_control_pb2 as pb, shared_control_pb2_grpc
 
 import reference_law
-from conftest import Server
+from conftest import Server, binary
 
 X = np.array([0.05, -0.01, 0.004, 0.3, 0.002, -0.001])
 
@@ -107,6 +110,57 @@ def test_bad_samples_get_a_fault_code_and_a_ramp_to_zero(client: dsas.Client, ga
 def test_unknown_gain_set_on_a_stream_raises_not_found(client: dsas.Client) -> None:
     with client.assist("cd" * 32) as a, pytest.raises(dsas.NotFound):
         a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
+
+
+def test_the_server_answers_the_routing_key_that_dsas_key_derives(
+    client: dsas.Client, gain_set: dsas.GainSet, tmp_path
+) -> None:
+    # A law-only variant (sigma_1 of (11)): its own id, but the key of the Theorem 1 problem it shares
+    # with the paper's design (answered without a synthesis).
+    g = client.synthesize(driver={"sigma1": 2.5})
+    assert g.routing_key == gain_set.id != g.id
+    assert gain_set.routing_key == gain_set.id
+    problem = tmp_path / "problem.json"
+    problem.write_text(json.dumps(g.problem))
+    out = subprocess.run(
+        [str(binary("DSAS_BIN", "dsas")), "key", "--problem", str(problem)], capture_output=True, text=True, check=True
+    )
+    key, gid = out.stdout.split()[:2]
+    assert (key, gid) == (g.routing_key, g.id)
+    assert client.get_gain_set(g.id).routing_key == g.routing_key
+
+
+def test_the_step_stream_carries_the_routing_key(client: dsas.Client, gain_set: dsas.GainSet) -> None:
+    # The server checks a key that is sent: a wrong one is INVALID_ARGUMENT naming the header.
+    wrong = dataclasses.replace(gain_set, routing_key="ab" * 32)
+    with client.assist(wrong) as a, pytest.raises(dsas.InvalidArgument) as e:
+        a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
+    assert e.value.field == "dsas-routing-key", e.value
+    with client.assist(gain_set) as a:
+        assert not a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0).outage
+
+
+def test_a_replica_without_the_gain_set_is_asked_to_synthesize_it(
+    client: dsas.Client, gain_set: dsas.GainSet, tmp_path
+) -> None:
+    # A gain set made on one server, a Step session on another that has never seen it (a replica behind a
+    # proxy after a failover): NOT_FOUND, Synthesize of the held problem there, the stream opened again
+    # within the same sample.
+    g = client.synthesize(design={"tau1Candidates": [0.8]})
+    other = Server(tmp_path / "store")
+    try:
+        with dsas.Client(other.url) as c:
+            with c.assist(g, connect_timeout=5.0) as a:
+                out = a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
+            assert not out.outage and out.fault_code == dsas.FaultCode.NONE, out
+            assert a.resyntheses == 1 and a.outages == 0
+            assert [s.id for s in c.list_gain_sets()] == [g.id]
+            # With only an id there is no problem to synthesise: NOT_FOUND stands.
+            with c.assist(gain_set.id) as a, pytest.raises(dsas.NotFound):
+                a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
+            assert a.resyntheses == 0
+    finally:
+        other.stop()
 
 
 class _Silent(shared_control_pb2_grpc.SharedControlServicer):

@@ -3,8 +3,8 @@
 
 use dsas_control::Problem;
 use dsas_gain_store::GainSetId;
-use dsas_proto::{routing_key, PEER_FETCH_HEADER, ROUTING_KEY_HEADER};
-use tonic::metadata::MetadataMap;
+use dsas_proto::{routing_key, v1 as pb, PEER_FETCH_HEADER, ROUTING_KEY_HEADER};
+use tonic::metadata::{MetadataMap, MetadataValue};
 
 use crate::error::ServiceError;
 
@@ -45,6 +45,21 @@ pub fn check(key: Option<GainSetId>, problem: &Problem, id: GainSetId) -> Result
     ))
 }
 
+/// `response` with the routing key of the gain set `g` it carries in its `dsas-routing-key` header (Synthesize
+/// and GetGainSet), so that a client that does not derive keys itself (the Python package) can send it on
+/// the gain set's later calls. Nothing is added when `g` carries no decodable problem.
+pub fn with_key_of<T>(mut response: tonic::Response<T>, g: &pb::GainSet) -> tonic::Response<T> {
+    let key = g
+        .problem
+        .as_ref()
+        .and_then(|p| Problem::try_from(p).ok())
+        .map(|p| routing_key(&p));
+    if let Some(v) = key.and_then(|k| MetadataValue::try_from(k.to_hex()).ok()) {
+        response.metadata_mut().insert(ROUTING_KEY_HEADER, v);
+    }
+    response
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -71,6 +86,22 @@ mod tests {
         );
         assert!(s.message().contains(&key.to_hex()), "{}", s.message());
         assert_eq!(s.metadata().get("dsas-field").unwrap(), ROUTING_KEY_HEADER);
+    }
+
+    #[test]
+    fn a_response_carries_the_key_of_its_gain_set() {
+        let mut p = Problem::default();
+        p.driver.sigma_1 = 2.5;
+        let g = pb::GainSet {
+            problem: Some((&p).into()),
+            ..Default::default()
+        };
+        let r = with_key_of(tonic::Response::new(()), &g);
+        let sent = key_of(r.metadata()).unwrap();
+        assert_eq!(sent, Some(routing_key(&p)));
+        assert_ne!(sent, Some(dsas_proto::gain_set_id(&p)));
+        let r = with_key_of(tonic::Response::new(()), &pb::GainSet::default());
+        assert!(r.metadata().get(ROUTING_KEY_HEADER).is_none());
     }
 
     #[test]

@@ -81,10 +81,11 @@ impl SharedControl for SharedControlService {
             Err(e) => info!(code = ?e.code(), error = %e, "synthesize failed"),
         }
         let (g, cached) = r?;
-        Ok(Response::new(pb::SynthesizeResponse {
-            gain_set: Some(Arc::unwrap_or_clone(g)),
+        let response = Response::new(pb::SynthesizeResponse {
+            gain_set: Some(Arc::unwrap_or_clone(g.clone())),
             cached,
-        }))
+        });
+        Ok(routing::with_key_of(response, &g))
     }
 
     async fn get_gain_set(
@@ -94,9 +95,9 @@ impl SharedControl for SharedControlService {
         let id = parse_id("id", &request.get_ref().id)?;
         let key = routing::key_of(request.metadata())?;
         let from_peer = routing::is_peer_fetch(request.metadata());
-        Ok(Response::new(Arc::unwrap_or_clone(
-            self.core.get(id, key, from_peer).await?,
-        )))
+        let g = self.core.get(id, key, from_peer).await?;
+        let response = Response::new(Arc::unwrap_or_clone(g.clone()));
+        Ok(routing::with_key_of(response, &g))
     }
 
     async fn list_gain_sets(

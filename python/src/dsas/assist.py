@@ -20,8 +20,11 @@ from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 
 import grpc
 
-from dsas.errors import DsasError, from_rpc_error
+from dsas.errors import DsasError, ProtocolError, from_rpc_error
 from dsas.v1 import shared_control_pb2 as pb
+
+if TYPE_CHECKING:
+    from dsas.gainset import GainSet
 
 if TYPE_CHECKING:
     from dsas.client import Client
@@ -52,6 +55,10 @@ class FaultCode(enum.IntEnum):
 RAMP_RATE_NM_PER_S = 50.0
 #: The longest time step one sample advances the ramp, s (``MAX_RAMP_STEP_S``).
 MAX_RAMP_STEP_S = 0.1
+
+#: The metadata header of a call's routing key (``dsas_proto::ROUTING_KEY_HEADER``): a proxy in front of
+#: several replicas routes every call of one key to one replica.
+ROUTING_KEY_HEADER = "dsas-routing-key"
 
 
 def _fault_code(r: pb.StepResponse) -> FaultCode:
@@ -219,7 +226,7 @@ class Assist:
     def __init__(
         self,
         client: "Client",
-        gain_set_id: str,
+        gain_set: "GainSet | str",
         step_timeout: float = 1.0,
         connect_timeout: float = 2.0,
         backoff_min: float = 0.1,
@@ -228,7 +235,12 @@ class Assist:
         if not (step_timeout > 0 and connect_timeout > 0 and 0 < backoff_min <= backoff_max):
             raise ValueError("step_timeout and connect_timeout must be > 0, 0 < backoff_min <= backoff_max")
         self._client = client
-        self.gain_set_id = gain_set_id
+        if isinstance(gain_set, str):
+            self.gain_set_id, self._gain_set, self._routing_key = gain_set, None, None
+        else:
+            self.gain_set_id, self._gain_set, self._routing_key = gain_set.id, gain_set, gain_set.routing_key
+        #: Streams refused with NOT_FOUND and answered with a Synthesize of the held problem.
+        self.resyntheses = 0
         self.step_timeout = step_timeout
         self.connect_timeout = connect_timeout
         self.backoff_min = backoff_min
@@ -268,6 +280,32 @@ class Assist:
         if self._stream is not None:
             self._stream.close()
             self._stream = None
+
+    def _open(self, first: pb.StepRequest) -> pb.StepResponse:
+        """A new stream and the answer to its first message. A replica that does not hold the gain set
+        (``NOT_FOUND``, behind a proxy) is asked to ``Synthesize`` the held gain set's problem (it fills it
+        from a peer or solves it) and the stream is opened once more, within the same sample."""
+        try:
+            return self._exchange_first(first)
+        except DsasError as e:
+            if e.code != grpc.StatusCode.NOT_FOUND or self._gain_set is None:
+                raise
+            self.close()
+        self.resyntheses += 1
+        p = self._gain_set.problem
+        g = self._client.synthesize(
+            vehicle=p.get("vehicle"), driver=p.get("driver"), design=p.get("design"), routing_key=self._routing_key
+        )
+        if g.id != self.gain_set_id:
+            raise ProtocolError(f"Synthesize of the held problem answered gain set {g.id}, not {self.gain_set_id}")
+        self._routing_key = g.routing_key or self._routing_key
+        return self._exchange_first(first)
+
+    def _exchange_first(self, first: pb.StepRequest) -> pb.StepResponse:
+        key = self._routing_key
+        metadata = tuple(self._client._metadata) + (((ROUTING_KEY_HEADER, key),) if key else ())
+        self._stream = _Stream(self._client._stub, metadata)
+        return self._stream.exchange(first, self.connect_timeout + self.step_timeout)
 
     def _lost(self, why: str) -> None:
         self.close()
@@ -315,8 +353,7 @@ class Assist:
                 )
             req.gain_set_id = self.gain_set_id
             try:
-                self._stream = _Stream(self._client._stub, self._client._metadata)
-                r = self._stream.exchange(req, self.connect_timeout + self.step_timeout)
+                r = self._open(req)
             except DsasError as e:
                 self._lost(str(e))
                 if e.code in _CONFIGURATION_ERRORS:

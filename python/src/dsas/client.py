@@ -9,7 +9,7 @@ from urllib.parse import urlparse
 import grpc
 from google.protobuf import json_format
 
-from dsas.assist import Assist
+from dsas.assist import ROUTING_KEY_HEADER, Assist
 from dsas.errors import DsasError, ProtocolError, from_rpc_error
 from dsas.gainset import GainSet, GainSetSummary
 from dsas.v1 import problem_pb2, shared_control_pb2 as pb, shared_control_pb2_grpc
@@ -87,29 +87,48 @@ class Client:
         except grpc.RpcError as e:
             raise from_rpc_error(e) from None
 
+    def _call_keyed(
+        self, method: Any, request: Any, timeout: float | None, key: str | None
+    ) -> tuple[Any, str | None]:
+        """A unary call with the routing key ``key`` (if known) in its metadata; returns the reply and the
+        ``dsas-routing-key`` the server answered with."""
+        metadata = self._metadata + (((ROUTING_KEY_HEADER, key),) if key else ())
+        try:
+            reply, call = method.with_call(request, timeout=timeout or self.timeout, metadata=metadata)
+        except grpc.RpcError as e:
+            raise from_rpc_error(e) from None
+        answered = dict(call.initial_metadata() or ()).get(ROUTING_KEY_HEADER)
+        return reply, answered
+
     def synthesize(
         self,
         vehicle: Mapping[str, Any] | problem_pb2.VehicleParams | None = None,
         driver: Mapping[str, Any] | problem_pb2.DriverParams | None = None,
         design: Mapping[str, Any] | problem_pb2.DesignSpec | None = None,
         timeout: float = 600.0,
+        routing_key: str | None = None,
     ) -> GainSet:
         """The gain set of a problem (the server's cache, or a synthesis there). Every field is optional
         (absent: the paper's value), e.g. ``synthesize(vehicle={"massKg": 1600})`` or
-        ``design={"tau_1_candidates": [0.5]}`` (proto3 JSON or proto field names)."""
+        ``design={"tau_1_candidates": [0.5]}`` (proto3 JSON or proto field names). ``routing_key``, when
+        known (a gain set's :attr:`GainSet.routing_key`), is sent as ``dsas-routing-key``; this package
+        does not derive keys itself, so a first Synthesize through a proxy is routed by the client's address
+        (the replica it reaches fills the gain set from its peers or synthesises it)."""
         req = pb.SynthesizeRequest(
             vehicle=_message(problem_pb2.VehicleParams, vehicle, "vehicle"),
             driver=_message(problem_pb2.DriverParams, driver, "driver"),
             design=_message(problem_pb2.DesignSpec, design, "design"),
         )
-        resp = self._call(self._stub.Synthesize, req, timeout)
+        resp, key = self._call_keyed(self._stub.Synthesize, req, timeout, routing_key)
         if not resp.HasField("gain_set"):
             raise ProtocolError("the server's SynthesizeResponse has no gain_set")
-        return GainSet.from_proto(resp.gain_set)
+        return GainSet.from_proto(resp.gain_set, key)
 
-    def get_gain_set(self, id: str) -> GainSet:
-        """A stored gain set by its id (64 hex digits)."""
-        return GainSet.from_proto(self._call(self._stub.GetGainSet, pb.GetGainSetRequest(id=id)))
+    def get_gain_set(self, id: str, routing_key: str | None = None) -> GainSet:
+        """A stored gain set by its id (64 hex digits), with ``routing_key`` as ``dsas-routing-key`` when
+        given."""
+        g, key = self._call_keyed(self._stub.GetGainSet, pb.GetGainSetRequest(id=id), None, routing_key)
+        return GainSet.from_proto(g, key)
 
     def list_gain_sets(self) -> list[GainSetSummary]:
         """Summaries of every stored gain set."""
@@ -124,6 +143,7 @@ class Client:
         backoff_min: float = 0.1,
         backoff_max: float = 2.0,
     ) -> Assist:
-        """A Step session with ``gain_set`` (a :class:`GainSet` or its id); see :class:`dsas.Assist`."""
-        gid = gain_set.id if isinstance(gain_set, GainSet) else str(gain_set)
-        return Assist(self, gid, step_timeout, connect_timeout, backoff_min, backoff_max)
+        """A Step session with ``gain_set`` (a :class:`GainSet` or its id); see :class:`dsas.Assist`. With a
+        :class:`GainSet` the stream carries its routing key, and a replica that does not hold it
+        (``NOT_FOUND``) is asked to ``Synthesize`` its problem before the stream is opened again."""
+        return Assist(self, gain_set, step_timeout, connect_timeout, backoff_min, backoff_max)

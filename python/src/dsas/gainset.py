@@ -31,7 +31,10 @@ class GainSet:
     ``gains`` are the 8 rule gains ``K_i`` (8 x 6, vertex order, original state units), ``lyapunov_p`` is
     ``P = X^-1`` (6 x 6), ``gamma`` the guaranteed L2 gain (``output_bound = sqrt(gamma)``), ``wind_bound_n``
     the wind bound the gains hold for, and ``certificate`` every decision variable of Theorem 1 as arrays.
-    ``problem`` is the complete, defaulted problem (proto3 JSON names). ``proto`` is the message itself."""
+    ``problem`` is the complete, defaulted problem (proto3 JSON names). ``proto`` is the message itself.
+    ``routing_key`` is the ``dsas-routing-key`` the server answered it with (None when read from a file):
+    :meth:`dsas.Client.assist` sends it on the Step stream, so that a proxy routes the stream to the replica
+    that holds the gain set."""
 
     id: str
     gains: np.ndarray
@@ -47,9 +50,10 @@ class GainSet:
     premises: dict[str, float]
     verification: dict[str, Any]
     proto: gain_set_pb2.GainSet = field(repr=False, compare=False)
+    routing_key: str | None = field(default=None, compare=False)
 
     @classmethod
-    def from_proto(cls, g: gain_set_pb2.GainSet) -> "GainSet":
+    def from_proto(cls, g: gain_set_pb2.GainSet, routing_key: str | None = None) -> "GainSet":
         c = g.certificate
         cert: dict[str, np.ndarray | float] = {}
         for name in ("x", "v", "w", "x21", "x31"):
@@ -73,6 +77,7 @@ class GainSet:
             premises=_to_dict(g.premises),
             verification=_to_dict(g.verification),
             proto=g,
+            routing_key=routing_key,
         )
 
     def to_json(self) -> str:
