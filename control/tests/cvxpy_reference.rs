@@ -185,6 +185,13 @@ fn the_curve_certificate_passes_the_independent_verification() {
 /// 1.9884e-2, cvxpy tight 1.9870e-2). The Rust certificate passes the script's verification
 /// (`the_curve_certificate_passes_the_independent_verification`), so the script's solver stops short of
 /// the optimum of its full problem on this design (AlmostSolved); not resolved. Run it with `--ignored`.
+/// Measured 2026-12-24: the Rust point satisfies every constraint of the script's gamma problem as cvxpy
+/// itself evaluates them (`Constraint::violation()` 0 for all, the objective there 1.9402e-2), yet
+/// Clarabel through cvxpy reports `Solved` at 1.9884e-2; with the objective scaled by 100 it stops at
+/// 1.9420e-2, by 1e4 at 1.9386e-2 with a point that fails the script's verification (-1.4e-5), and
+/// feasibility problems at gamma <= 0.99, 0.999, 0.9999 of Rust's come back `AlmostSolved` or `Solved`
+/// alike: the full, unreduced problem is solved unreliably on this instance, so it cannot confirm the
+/// optimum to 1e-4 either way.
 #[test]
 #[ignore = "the cvxpy solve stops 2.4 % above a certificate its own verification accepts: open, see the doc comment"]
 fn curve_design_matches_cvxpy() {
