@@ -53,9 +53,6 @@ pub struct RemoteConfig {
     /// How long `Synthesize` keeps retrying a server it cannot reach (restarting, being replaced), with
     /// the same backoff. Zero: one attempt.
     pub synthesize_retry: Duration,
-    /// The `Synthesize` that answers a Step stream's `NOT_FOUND` (a peer fill takes milliseconds, a
-    /// synthesis tens of seconds).
-    pub resynthesize_timeout: Duration,
 }
 
 impl RemoteConfig {
@@ -70,7 +67,6 @@ impl RemoteConfig {
             backoff_min: Duration::from_millis(100),
             backoff_max: Duration::from_secs(2),
             synthesize_retry: Duration::from_secs(30),
-            resynthesize_timeout: Duration::from_secs(300),
         }
     }
 }
@@ -342,7 +338,11 @@ impl RemoteController {
     }
 
     /// [`Self::open`]; a `NOT_FOUND` (this replica does not hold the gain set) is answered with a
-    /// `Synthesize` of the held problem (within `resynthesize_timeout`) and one more attempt.
+    /// `Synthesize` of the held problem and one more attempt. The Synthesize waits at most
+    /// `connect_timeout + step_timeout`, like opening a stream, so a sample is answered or an outage
+    /// within that bound (the fail-safe); a peer fill takes milliseconds, and a synthesis that outlasts
+    /// the wait goes on on the server and is stored (callers that left do not cancel a solve that
+    /// started), so a later attempt finds it.
     fn open_or_resynthesize(
         &mut self,
         first: pb::StepRequest,
@@ -353,7 +353,7 @@ impl RemoteController {
                 message,
             }) => {
                 self.resyntheses += 1;
-                let timeout = self.remote.cfg.resynthesize_timeout;
+                let timeout = self.remote.cfg.connect_timeout + self.remote.cfg.step_timeout;
                 let (g, _) = self
                     .remote
                     .synthesize_once(&self.problem, Some(timeout))

@@ -382,8 +382,9 @@ pub fn verify_gain_set(g: &crate::GainSet) -> Result<Verification, crate::Contro
         &rows(&g.gains),
     );
     let p = Matrix6::from_fn(|i, j| g.lyapunov_p.get(i, j));
+    // amax ignores NaN: a non-finite P fails on its own.
     let off = (p * cert.x - Matrix6::identity()).amax();
-    if off.is_nan() || off > P_INVERSE_TOLERANCE {
+    if !p.iter().all(|e| e.is_finite()) || off > P_INVERSE_TOLERANCE {
         v.failures.push(format!(
             "(16): |P X - I| = {off:.3e} > {P_INVERSE_TOLERANCE:.0e}"
         ));

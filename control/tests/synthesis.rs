@@ -191,23 +191,24 @@ fn curves_split_the_budget_and_cover_the_jerk_as_far_as_the_capacity() {
     let mut bad = g.clone();
     bad.lateral_jerk_bound_mps3 = 3.0 * t.jerk_capacity_mps3;
     assert!(!dsas_control::verify::verify_gain_set(&bad).unwrap().passed);
-    // So does one that serves a P other than X^-1 (the Step's x'Px), or another gamma.
-    let mut bad = g.clone();
-    bad.lyapunov_p.data[7] *= 1.001;
-    let v = dsas_control::verify::verify_gain_set(&bad).unwrap();
-    assert!(
-        !v.passed && v.failures[0].starts_with("(16)"),
-        "{:?}",
-        v.failures
-    );
-    let mut bad = g.clone();
-    bad.gamma *= 0.5;
-    let v = dsas_control::verify::verify_gain_set(&bad).unwrap();
-    assert!(
-        !v.passed && v.failures[0].starts_with("gamma"),
-        "{:?}",
-        v.failures
-    );
+    // So does one that serves a P other than X^-1 (the Step's x'Px: off by 0.1 % in one entry, or NaN
+    // there), or another gamma.
+    type Spoil = fn(&mut dsas_control::GainSet);
+    let spoiled: [(&str, Spoil); 3] = [
+        ("(16)", |b| b.lyapunov_p.data[7] *= 1.001),
+        ("(16)", |b| b.lyapunov_p.data[7] = f64::NAN),
+        ("gamma", |b| b.gamma *= 0.5),
+    ];
+    for (first_failure, spoil) in spoiled {
+        let mut bad = g.clone();
+        spoil(&mut bad);
+        let v = dsas_control::verify::verify_gain_set(&bad).unwrap();
+        assert!(
+            !v.passed && v.failures[0].starts_with(first_failure),
+            "{:?}",
+            v.failures
+        );
+    }
 
     p.design.lateral_jerk_bound_mps3 = Some(1.5 * t.jerk_capacity_mps3);
     match synthesize(&p) {

@@ -193,8 +193,8 @@ pub struct Config {
     #[arg(long, env = "DSAS_STRICT_STORE")]
     pub strict_store: bool,
 
-    /// Every this many seconds, if a Step stream or a connection ended since the last time, return the
-    /// freed heap to the kernel (glibc's malloc_trim; 0 = never).
+    /// Every this many seconds, if a Step stream or a connection ended since the last time and no Step
+    /// stream is open, return the freed heap to the kernel (glibc's malloc_trim; 0 = never).
     #[arg(long, env = "DSAS_MEMORY_TRIM_SECS", default_value_t = defaults::MEMORY_TRIM_SECS)]
     pub memory_trim_secs: f64,
 

@@ -467,7 +467,9 @@ impl Core {
     }
 
     /// Gain set `id` from a peer ([`Peers::fetch`]: checked from its certificate), stored; `None` without
-    /// peers or when none has it. Concurrent misses of one id share one fill.
+    /// peers or when none has it. Concurrent misses of one id share one fill. The fill runs as its own
+    /// task, which also removes its entry: callers that leave (a cancelled Step resolution, a deadline)
+    /// neither leave it behind nor stop it half way.
     pub async fn fill(self: &Arc<Self>, id: GainSetId) -> Option<Arc<pb::GainSet>> {
         self.peers.as_ref()?;
         let fill = {
@@ -476,17 +478,18 @@ impl Core {
                 .entry(id)
                 .or_insert_with(|| {
                     let core = self.clone();
-                    async move { core.fill_once(id).await }.boxed().shared()
+                    let task = tokio::spawn(async move {
+                        let r = core.clone().fill_once(id).await;
+                        if let Ok(mut fills) = core.fills.lock() {
+                            fills.remove(&id);
+                        }
+                        r
+                    });
+                    async move { task.await.ok().flatten() }.boxed().shared()
                 })
                 .clone()
         };
-        let r = fill.clone().await;
-        if let Ok(mut fills) = self.fills.lock() {
-            if fills.get(&id).is_some_and(|f| f.ptr_eq(&fill)) {
-                fills.remove(&id);
-            }
-        }
-        r
+        fill.await
     }
 
     async fn fill_once(self: Arc<Self>, id: GainSetId) -> Option<Arc<pb::GainSet>> {

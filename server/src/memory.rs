@@ -3,8 +3,10 @@
 //! resident. Measured with the soak test (1000 streams over 8 connections for 10 s): the server's RSS
 //! was 33.2 MB two seconds after the streams closed against 15 MB before them, and one `malloc_trim(0)`
 //! (called by hand from gdb) brought it to 16.7 MB. So the server trims: every `--memory-trim-secs`
-//! (default 5 s) if a stream or a connection ended since the last trim, on the blocking pool, counted in
-//! `dsas_memory_trims`. Other allocators (musl, a non-Linux libc) have no such call: there it is off.
+//! (default 5 s) if a stream or a connection ended since the last trim **and no Step stream is open**
+//! (a trim holds the allocator's locks for up to a few ms, 2.3 ms after that burst: more than a 1 kHz
+//! step, so never while one is served), on the blocking pool, counted in `dsas_memory_trims`. Other
+//! allocators (musl, a non-Linux libc) have no such call: there it is off.
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -23,7 +25,8 @@ pub async fn trim_after_load(
     if !TRIM_AVAILABLE {
         return;
     }
-    let mut tick = tokio::time::interval(every.min(Duration::from_secs(86_400)));
+    let every = every.clamp(Duration::from_millis(1), Duration::from_secs(86_400));
+    let mut tick = tokio::time::interval(every);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut seen = metrics.ends.load(Ordering::Relaxed);
     loop {
@@ -32,7 +35,7 @@ pub async fn trim_after_load(
             _ = stop.wait_for(|s| *s) => return,
         }
         let ends = metrics.ends.load(Ordering::Relaxed);
-        if ends == seen {
+        if ends == seen || metrics.active_streams.get() > 0 {
             continue;
         }
         seen = ends;
@@ -97,6 +100,22 @@ mod tests {
             metrics.memory_trims.get(),
             expected,
             "no further ends: no trim"
+        );
+        // Never while a Step stream is open, however many ended.
+        metrics.active_streams.inc();
+        metrics.ends.fetch_add(1, Ordering::Relaxed);
+        settle().await;
+        assert_eq!(
+            metrics.memory_trims.get(),
+            expected,
+            "a stream is open: no trim"
+        );
+        metrics.active_streams.dec();
+        settle().await;
+        assert_eq!(
+            metrics.memory_trims.get(),
+            2 * expected,
+            "the last stream closed"
         );
         stop_tx.send(true).unwrap();
         task.await.unwrap();

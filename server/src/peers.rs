@@ -217,7 +217,6 @@ impl Peers {
         let c = Endpoint::from_shared(format!("http://{addr}"))
             .map_err(reason)?
             .connect_timeout(self.timeout)
-            .timeout(self.timeout)
             .tcp_nodelay(true)
             .connect_lazy();
         m.insert(addr, c.clone());
@@ -293,7 +292,7 @@ impl Peers {
         let mut addrs = self.addresses().await;
         addrs.sort_by_key(|a| std::cmp::Reverse(rank(id, a)));
         addrs.truncate(self.copies);
-        let timeout = self.timeout * COPY_TIMEOUT_FACTOR;
+        let timeout = self.timeout.saturating_mul(COPY_TIMEOUT_FACTOR);
         let replies = futures::future::join_all(
             addrs
                 .iter()

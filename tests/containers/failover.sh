@@ -210,7 +210,8 @@ done
 for d in "${moved[@]}"; do
   [ "${OWNER[$d]}" != "$VICTIM" ] || fail "design $d: no stream re-opened after the kill ($now)"
 done
-fills=$(( $(ct_total dsas_peer_fills_total "${survivors[@]}") - fills_before ))
+fills_after=$(ct_total dsas_peer_fills_total "${survivors[@]}")
+fills=$(( fills_after - fills_before ))
 # What a fill costs against a synthesis: the replicas' own histograms (sum / count, ms).
 mean_ms() {
   local sum=0 count=0 r v

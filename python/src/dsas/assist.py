@@ -293,8 +293,14 @@ class Assist:
             self.close()
         self.resyntheses += 1
         p = self._gain_set.problem
+        # Bounded like opening a stream (the fail-safe): a synthesis that outlasts it goes on on the server
+        # and is stored, so a later attempt finds it.
         g = self._client.synthesize(
-            vehicle=p.get("vehicle"), driver=p.get("driver"), design=p.get("design"), routing_key=self._routing_key
+            vehicle=p.get("vehicle"),
+            driver=p.get("driver"),
+            design=p.get("design"),
+            timeout=self.connect_timeout + self.step_timeout,
+            routing_key=self._routing_key,
         )
         if g.id != self.gain_set_id:
             raise ProtocolError(f"Synthesize of the held problem answered gain set {g.id}, not {self.gain_set_id}")
