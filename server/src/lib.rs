@@ -26,6 +26,7 @@
 //! `--shutdown-grace-secs` to finish, the store is flushed.
 
 pub mod auth;
+pub mod batch;
 pub mod config;
 pub mod core;
 pub mod error;

@@ -104,6 +104,8 @@ pub struct Metrics {
     pub step_requests: Counter,
     pub step_faults: Counter,
     pub step_streams: Counter,
+    pub step_batch_streams: Counter,
+    pub step_batches: Counter,
     pub active_streams: Gauge,
     pub step_latency: Arc<AtomicHistogram>,
     pub step_stream_timeouts: Counter,
@@ -147,6 +149,8 @@ impl Metrics {
         let step_requests = Counter::default();
         let step_faults = Counter::default();
         let step_streams = Counter::default();
+        let step_batch_streams = Counter::default();
+        let step_batches = Counter::default();
         let active_streams = Gauge::default();
         // 100 ns .. ~3.3 ms.
         let step_latency = Arc::new(AtomicHistogram::new(exponential_buckets(1e-7, 2.0, 16)));
@@ -201,6 +205,16 @@ impl Metrics {
             "dsas_step_streams",
             "Step streams opened",
             step_streams.clone(),
+        );
+        registry.register(
+            "dsas_step_batch_streams",
+            "StepBatch streams opened (also counted in dsas_step_streams)",
+            step_batch_streams.clone(),
+        );
+        registry.register(
+            "dsas_step_batches",
+            "StepBatch messages answered (their samples are counted in dsas_step_requests)",
+            step_batches.clone(),
         );
         registry.register(
             "dsas_active_streams",
@@ -291,6 +305,8 @@ impl Metrics {
             step_requests,
             step_faults,
             step_streams,
+            step_batch_streams,
+            step_batches,
             active_streams,
             step_latency,
             step_stream_timeouts,

@@ -8,6 +8,7 @@ use tokio::sync::{watch, Semaphore};
 use tonic::{Request, Response, Status, Streaming};
 use tracing::info;
 
+use crate::batch::{self, StepBatchStream};
 use crate::core::{parse_id, Core};
 use crate::error::ServiceError;
 use crate::routing;
@@ -21,7 +22,7 @@ const REFUSED_LINGER: std::time::Duration = std::time::Duration::from_secs(2);
 /// with the answer makes h2 reset the stream (RST_STREAM) right behind the trailers, and a client still
 /// sending its first message may see the reset before the status. Keep the request side open a little
 /// (reading and dropping what arrives) so that the status is read first.
-fn refuse_step(request: Request<Streaming<pb::StepRequest>>, err: ServiceError) -> Status {
+fn refuse_step<T: Send + 'static>(request: Request<Streaming<T>>, err: ServiceError) -> Status {
     let mut inbound = request.into_inner();
     tokio::spawn(async move {
         let _ = tokio::time::timeout(REFUSED_LINGER, async {
@@ -59,6 +60,18 @@ impl SharedControlService {
             step_timeouts,
             shutdown,
         }
+    }
+}
+
+impl SharedControlService {
+    /// One of the `--max-step-streams` slots (Step and StepBatch streams share them).
+    fn step_slot(&self) -> Result<tokio::sync::OwnedSemaphorePermit, ServiceError> {
+        self.step_slots.clone().try_acquire_owned().map_err(|_| {
+            ServiceError::Exhausted(format!(
+                "{} Step streams are open (limit --max-step-streams = {})",
+                self.max_step_streams, self.max_step_streams
+            ))
+        })
     }
 }
 
@@ -108,6 +121,27 @@ impl SharedControl for SharedControlService {
     }
 
     type StepStream = StepStream;
+    type StepBatchStream = StepBatchStream;
+
+    /// Many vehicles on one stream ([`crate::batch`]): one `--max-step-streams` slot, the Step timeouts;
+    /// not routed by key (its vehicles may use any gain sets), so a routing-key header is ignored.
+    async fn step_batch(
+        &self,
+        request: Request<Streaming<pb::StepBatchRequest>>,
+    ) -> Result<Response<Self::StepBatchStream>, Status> {
+        let slot = match self.step_slot() {
+            Ok(slot) => slot,
+            Err(e) => return Err(refuse_step(request, e)),
+        };
+        Ok(Response::new(batch::start(
+            self.core.clone(),
+            request.into_inner(),
+            slot,
+            self.fault_ramp_rate,
+            self.shutdown.clone(),
+            self.step_timeouts,
+        )))
+    }
 
     async fn step(
         &self,
@@ -117,12 +151,9 @@ impl SharedControl for SharedControlService {
             Ok(k) => k,
             Err(e) => return Err(refuse_step(request, e)),
         };
-        let Ok(slot) = self.step_slots.clone().try_acquire_owned() else {
-            let e = ServiceError::Exhausted(format!(
-                "{} Step streams are open (limit --max-step-streams = {})",
-                self.max_step_streams, self.max_step_streams
-            ));
-            return Err(refuse_step(request, e));
+        let slot = match self.step_slot() {
+            Ok(slot) => slot,
+            Err(e) => return Err(refuse_step(request, e)),
         };
         Ok(Response::new(StepStream::new(
             self.core.clone(),

@@ -100,10 +100,21 @@ fn timed_out(metrics: &Metrics, what: String) -> Status {
     ServiceError::Deadline(what).into()
 }
 
-/// Keeps the active-stream gauge and the stream slot for the life of the stream.
-struct Active {
+/// Keeps the active-stream gauge and the stream slot for the life of the stream (Step and StepBatch).
+pub(crate) struct Active {
     metrics: Arc<Metrics>,
     _slot: OwnedSemaphorePermit,
+}
+
+impl Active {
+    /// Counts one more active stream until dropped.
+    pub(crate) fn new(metrics: Arc<Metrics>, slot: OwnedSemaphorePermit) -> Self {
+        metrics.active_streams.inc();
+        Active {
+            metrics,
+            _slot: slot,
+        }
+    }
 }
 
 impl Drop for Active {
@@ -155,7 +166,7 @@ impl StepStream {
     ) -> Self {
         let metrics = core.metrics.clone();
         metrics.step_streams.inc();
-        metrics.active_streams.inc();
+        let active = Active::new(metrics.clone(), slot);
         let resolve: Resolve = Box::pin(async move {
             let first = match timeouts.first_message {
                 Some(limit) => tokio::time::timeout(limit, inbound.message())
@@ -198,10 +209,7 @@ impl StepStream {
             }),
             idle: None,
             idle_limit: timeouts.idle,
-            _active: Active {
-                metrics,
-                _slot: slot,
-            },
+            _active: active,
         }
     }
 }

@@ -219,6 +219,23 @@ check "an absent driverState is a missing input, not DS = 0" \
 check "a repeated seq is a stale sample" \
     test "$(sed -n 3p "$TMP/fault.summary")" = "FAULT_CODE_STALE_SAMPLE seq 0"
 
+# -- StepBatch: two vehicles in one message, one of them with a fault ------------------------------
+printf '{"gainSetIds":["%s"],"samples":[{"vehicle":7,"step":{"seq":1,"t":0.0,%s,"vX":20,"driverTorque":0.5,"driverState":0.8}},{"vehicle":8,"step":{"seq":1,"t":0.0,%s,"vX":20,"driverTorque":0.5}}]}\n' \
+    "$ID" "$STATE" "$STATE" >"$TMP/batch.in"
+G -d @ "$ADDR" dsas.v1.SharedControl/StepBatch <"$TMP/batch.in" >"$TMP/batch.out"
+messages "$TMP/batch.out" | python3 -c '
+import json, sys
+msgs = json.load(sys.stdin)
+print(len(msgs))
+for r in msgs[0]["results"]:
+    s = r["step"]
+    print(r.get("vehicle", 0), s.get("faultCode", "FAULT_CODE_NONE"), s.get("assistTorque", 0) != 0)
+' >"$TMP/batch.summary"
+check "StepBatch answers the message with both vehicles" test "$(sed -n 1p "$TMP/batch.summary")" = 1
+check "StepBatch: vehicle 7 gets the law's torque" test "$(sed -n 2p "$TMP/batch.summary")" = "7 FAULT_CODE_NONE True"
+check "StepBatch: vehicle 8's missing driverState is its own fault" \
+    test "$(sed -n 3p "$TMP/batch.summary")" = "8 FAULT_CODE_MISSING_INPUT False"
+
 # -- graceful shutdown ------------------------------------------------------------------------------
 kill -TERM "$SERVER_PID"
 RC=0

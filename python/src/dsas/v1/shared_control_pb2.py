@@ -26,35 +26,43 @@ from dsas.v1 import gain_set_pb2 as dsas_dot_v1_dot_gain__set__pb2
 from dsas.v1 import problem_pb2 as dsas_dot_v1_dot_problem__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1c\x64sas/v1/shared_control.proto\x12\x07\x64sas.v1\x1a\x16\x64sas/v1/gain_set.proto\x1a\x15\x64sas/v1/problem.proto\"\x88\x01\n\x11SynthesizeRequest\x12\'\n\x07vehicle\x18\x01 \x01(\x0b\x32\x16.dsas.v1.VehicleParams\x12%\n\x06\x64river\x18\x02 \x01(\x0b\x32\x15.dsas.v1.DriverParams\x12#\n\x06\x64\x65sign\x18\x03 \x01(\x0b\x32\x13.dsas.v1.DesignSpec\"H\n\x12SynthesizeResponse\x12\"\n\x08gain_set\x18\x01 \x01(\x0b\x32\x10.dsas.v1.GainSet\x12\x0e\n\x06\x63\x61\x63hed\x18\x02 \x01(\x08\"\x1f\n\x11GetGainSetRequest\x12\n\n\x02id\x18\x01 \x01(\t\"<\n\x13ListGainSetsRequest\x12\x11\n\tpage_size\x18\x01 \x01(\r\x12\x12\n\npage_token\x18\x02 \x01(\t\"\xf9\x01\n\x0eGainSetSummary\x12\n\n\x02id\x18\x01 \x01(\t\x12\x19\n\x11\x61lgorithm_version\x18\x02 \x01(\t\x12\r\n\x05gamma\x18\x03 \x01(\x01\x12\x14\n\x0coutput_bound\x18\x04 \x01(\x01\x12\x0c\n\x04tau1\x18\x05 \x01(\x01\x12\x14\n\x0cwind_bound_n\x18\x06 \x01(\x01\x12\x19\n\x11wind_bound_source\x18\x07 \x01(\t\x12\x17\n\x0fwind_capacity_n\x18\x08 \x01(\x01\x12\x15\n\rspeed_min_mps\x18\t \x01(\x01\x12\x15\n\rspeed_max_mps\x18\n \x01(\x01\x12\x15\n\rpayload_bytes\x18\x0b \x01(\x04\")\n\nStoreFault\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\x0e\n\x06reason\x18\x02 \x01(\t\"\x80\x01\n\x14ListGainSetsResponse\x12*\n\tgain_sets\x18\x01 \x03(\x0b\x32\x17.dsas.v1.GainSetSummary\x12#\n\x06\x66\x61ults\x18\x02 \x03(\x0b\x32\x13.dsas.v1.StoreFault\x12\x17\n\x0fnext_page_token\x18\x03 \x01(\t\"\xba\x01\n\x0cVehicleState\x12\x10\n\x03v_y\x18\x01 \x01(\x01H\x00\x88\x01\x01\x12\x0e\n\x01r\x18\x02 \x01(\x01H\x01\x88\x01\x01\x12\x12\n\x05psi_l\x18\x03 \x01(\x01H\x02\x88\x01\x01\x12\x10\n\x03y_l\x18\x04 \x01(\x01H\x03\x88\x01\x01\x12\x12\n\x05\x64\x65lta\x18\x05 \x01(\x01H\x04\x88\x01\x01\x12\x16\n\tdelta_dot\x18\x06 \x01(\x01H\x05\x88\x01\x01\x42\x06\n\x04_v_yB\x04\n\x02_rB\x08\n\x06_psi_lB\x06\n\x04_y_lB\x08\n\x06_deltaB\x0c\n\n_delta_dot\"\xfa\x01\n\x0bStepRequest\x12\x13\n\x0bgain_set_id\x18\x01 \x01(\t\x12\x0b\n\x03seq\x18\x02 \x01(\x04\x12\t\n\x01t\x18\x03 \x01(\x01\x12$\n\x05state\x18\x04 \x01(\x0b\x32\x15.dsas.v1.VehicleState\x12\x10\n\x03v_x\x18\x05 \x01(\x01H\x00\x88\x01\x01\x12\x1a\n\rdriver_torque\x18\x06 \x01(\x01H\x01\x88\x01\x01\x12\x19\n\x0c\x64river_state\x18\x07 \x01(\x01H\x02\x88\x01\x01\x12\x16\n\tcurvature\x18\x08 \x01(\x01H\x03\x88\x01\x01\x42\x06\n\x04_v_xB\x10\n\x0e_driver_torqueB\x0f\n\r_driver_stateB\x0c\n\n_curvature\"\xcf\x02\n\x0cStepResponse\x12\x0b\n\x03seq\x18\x01 \x01(\x04\x12\x15\n\rassist_torque\x18\x02 \x01(\x01\x12\t\n\x01u\x18\x03 \x01(\x01\x12\r\n\x05u_sat\x18\x04 \x01(\x01\x12\x11\n\tsaturated\x18\x05 \x01(\x08\x12\n\n\x02mu\x18\x06 \x01(\x01\x12\x0f\n\x07theta_d\x18\x07 \x01(\x01\x12\x13\n\x0bmemberships\x18\x08 \x03(\x01\x12\x10\n\x08lyapunov\x18\t \x01(\x01\x12\x18\n\x10in_invariant_set\x18\n \x01(\x08\x12\r\n\x05\x66\x61ult\x18\x0b \x01(\t\x12&\n\nfault_code\x18\x0c \x01(\x0e\x32\x12.dsas.v1.FaultCode\x12\x13\n\x0b\x66\x61ult_field\x18\r \x01(\t\x12\x0f\n\x07ramping\x18\x0e \x01(\x08\x12\x13\n\x0b\x66\x65\x65\x64\x66orward\x18\x0f \x01(\x01\x12\x1e\n\x16\x62\x65yond_curvature_bound\x18\x10 \x01(\x08*\x9f\x02\n\tFaultCode\x12\x13\n\x0f\x46\x41ULT_CODE_NONE\x10\x00\x12\x1f\n\x1b\x46\x41ULT_CODE_NON_FINITE_INPUT\x10\x01\x12 \n\x1c\x46\x41ULT_CODE_IMPLAUSIBLE_INPUT\x10\x02\x12\x1c\n\x18\x46\x41ULT_CODE_MISSING_INPUT\x10\x03\x12$\n FAULT_CODE_SPEED_OUTSIDE_PREMISE\x10\x04\x12 \n\x1c\x46\x41ULT_CODE_NON_FINITE_OUTPUT\x10\x05\x12\x1b\n\x17\x46\x41ULT_CODE_STALE_SAMPLE\x10\x06\x12 \n\x1c\x46\x41ULT_CODE_GAIN_SET_MISMATCH\x10\x07\x12\x15\n\x11\x46\x41ULT_CODE_OUTAGE\x10\x08\x32\x98\x02\n\rSharedControl\x12\x45\n\nSynthesize\x12\x1a.dsas.v1.SynthesizeRequest\x1a\x1b.dsas.v1.SynthesizeResponse\x12:\n\nGetGainSet\x12\x1a.dsas.v1.GetGainSetRequest\x1a\x10.dsas.v1.GainSet\x12K\n\x0cListGainSets\x12\x1c.dsas.v1.ListGainSetsRequest\x1a\x1d.dsas.v1.ListGainSetsResponse\x12\x37\n\x04Step\x12\x14.dsas.v1.StepRequest\x1a\x15.dsas.v1.StepResponse(\x01\x30\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1c\x64sas/v1/shared_control.proto\x12\x07\x64sas.v1\x1a\x16\x64sas/v1/gain_set.proto\x1a\x15\x64sas/v1/problem.proto\"Q\n\x10StepBatchRequest\x12\x14\n\x0cgain_set_ids\x18\x01 \x03(\t\x12\'\n\x07samples\x18\x02 \x03(\x0b\x32\x16.dsas.v1.VehicleSample\"\\\n\rVehicleSample\x12\x0f\n\x07vehicle\x18\x01 \x01(\r\x12\x16\n\x0egain_set_index\x18\x02 \x01(\r\x12\"\n\x04step\x18\x03 \x01(\x0b\x32\x14.dsas.v1.StepRequest\"B\n\x11StepBatchResponse\x12-\n\x07results\x18\x01 \x03(\x0b\x32\x1c.dsas.v1.VehicleStepResponse\"K\n\x13VehicleStepResponse\x12\x0f\n\x07vehicle\x18\x01 \x01(\r\x12#\n\x04step\x18\x02 \x01(\x0b\x32\x15.dsas.v1.StepResponse\"\x88\x01\n\x11SynthesizeRequest\x12\'\n\x07vehicle\x18\x01 \x01(\x0b\x32\x16.dsas.v1.VehicleParams\x12%\n\x06\x64river\x18\x02 \x01(\x0b\x32\x15.dsas.v1.DriverParams\x12#\n\x06\x64\x65sign\x18\x03 \x01(\x0b\x32\x13.dsas.v1.DesignSpec\"H\n\x12SynthesizeResponse\x12\"\n\x08gain_set\x18\x01 \x01(\x0b\x32\x10.dsas.v1.GainSet\x12\x0e\n\x06\x63\x61\x63hed\x18\x02 \x01(\x08\"\x1f\n\x11GetGainSetRequest\x12\n\n\x02id\x18\x01 \x01(\t\"<\n\x13ListGainSetsRequest\x12\x11\n\tpage_size\x18\x01 \x01(\r\x12\x12\n\npage_token\x18\x02 \x01(\t\"\xf9\x01\n\x0eGainSetSummary\x12\n\n\x02id\x18\x01 \x01(\t\x12\x19\n\x11\x61lgorithm_version\x18\x02 \x01(\t\x12\r\n\x05gamma\x18\x03 \x01(\x01\x12\x14\n\x0coutput_bound\x18\x04 \x01(\x01\x12\x0c\n\x04tau1\x18\x05 \x01(\x01\x12\x14\n\x0cwind_bound_n\x18\x06 \x01(\x01\x12\x19\n\x11wind_bound_source\x18\x07 \x01(\t\x12\x17\n\x0fwind_capacity_n\x18\x08 \x01(\x01\x12\x15\n\rspeed_min_mps\x18\t \x01(\x01\x12\x15\n\rspeed_max_mps\x18\n \x01(\x01\x12\x15\n\rpayload_bytes\x18\x0b \x01(\x04\")\n\nStoreFault\x12\x0b\n\x03key\x18\x01 \x01(\t\x12\x0e\n\x06reason\x18\x02 \x01(\t\"\x80\x01\n\x14ListGainSetsResponse\x12*\n\tgain_sets\x18\x01 \x03(\x0b\x32\x17.dsas.v1.GainSetSummary\x12#\n\x06\x66\x61ults\x18\x02 \x03(\x0b\x32\x13.dsas.v1.StoreFault\x12\x17\n\x0fnext_page_token\x18\x03 \x01(\t\"\xba\x01\n\x0cVehicleState\x12\x10\n\x03v_y\x18\x01 \x01(\x01H\x00\x88\x01\x01\x12\x0e\n\x01r\x18\x02 \x01(\x01H\x01\x88\x01\x01\x12\x12\n\x05psi_l\x18\x03 \x01(\x01H\x02\x88\x01\x01\x12\x10\n\x03y_l\x18\x04 \x01(\x01H\x03\x88\x01\x01\x12\x12\n\x05\x64\x65lta\x18\x05 \x01(\x01H\x04\x88\x01\x01\x12\x16\n\tdelta_dot\x18\x06 \x01(\x01H\x05\x88\x01\x01\x42\x06\n\x04_v_yB\x04\n\x02_rB\x08\n\x06_psi_lB\x06\n\x04_y_lB\x08\n\x06_deltaB\x0c\n\n_delta_dot\"\xfa\x01\n\x0bStepRequest\x12\x13\n\x0bgain_set_id\x18\x01 \x01(\t\x12\x0b\n\x03seq\x18\x02 \x01(\x04\x12\t\n\x01t\x18\x03 \x01(\x01\x12$\n\x05state\x18\x04 \x01(\x0b\x32\x15.dsas.v1.VehicleState\x12\x10\n\x03v_x\x18\x05 \x01(\x01H\x00\x88\x01\x01\x12\x1a\n\rdriver_torque\x18\x06 \x01(\x01H\x01\x88\x01\x01\x12\x19\n\x0c\x64river_state\x18\x07 \x01(\x01H\x02\x88\x01\x01\x12\x16\n\tcurvature\x18\x08 \x01(\x01H\x03\x88\x01\x01\x42\x06\n\x04_v_xB\x10\n\x0e_driver_torqueB\x0f\n\r_driver_stateB\x0c\n\n_curvature\"\xcf\x02\n\x0cStepResponse\x12\x0b\n\x03seq\x18\x01 \x01(\x04\x12\x15\n\rassist_torque\x18\x02 \x01(\x01\x12\t\n\x01u\x18\x03 \x01(\x01\x12\r\n\x05u_sat\x18\x04 \x01(\x01\x12\x11\n\tsaturated\x18\x05 \x01(\x08\x12\n\n\x02mu\x18\x06 \x01(\x01\x12\x0f\n\x07theta_d\x18\x07 \x01(\x01\x12\x13\n\x0bmemberships\x18\x08 \x03(\x01\x12\x10\n\x08lyapunov\x18\t \x01(\x01\x12\x18\n\x10in_invariant_set\x18\n \x01(\x08\x12\r\n\x05\x66\x61ult\x18\x0b \x01(\t\x12&\n\nfault_code\x18\x0c \x01(\x0e\x32\x12.dsas.v1.FaultCode\x12\x13\n\x0b\x66\x61ult_field\x18\r \x01(\t\x12\x0f\n\x07ramping\x18\x0e \x01(\x08\x12\x13\n\x0b\x66\x65\x65\x64\x66orward\x18\x0f \x01(\x01\x12\x1e\n\x16\x62\x65yond_curvature_bound\x18\x10 \x01(\x08*\x9f\x02\n\tFaultCode\x12\x13\n\x0f\x46\x41ULT_CODE_NONE\x10\x00\x12\x1f\n\x1b\x46\x41ULT_CODE_NON_FINITE_INPUT\x10\x01\x12 \n\x1c\x46\x41ULT_CODE_IMPLAUSIBLE_INPUT\x10\x02\x12\x1c\n\x18\x46\x41ULT_CODE_MISSING_INPUT\x10\x03\x12$\n FAULT_CODE_SPEED_OUTSIDE_PREMISE\x10\x04\x12 \n\x1c\x46\x41ULT_CODE_NON_FINITE_OUTPUT\x10\x05\x12\x1b\n\x17\x46\x41ULT_CODE_STALE_SAMPLE\x10\x06\x12 \n\x1c\x46\x41ULT_CODE_GAIN_SET_MISMATCH\x10\x07\x12\x15\n\x11\x46\x41ULT_CODE_OUTAGE\x10\x08\x32\xe0\x02\n\rSharedControl\x12\x45\n\nSynthesize\x12\x1a.dsas.v1.SynthesizeRequest\x1a\x1b.dsas.v1.SynthesizeResponse\x12:\n\nGetGainSet\x12\x1a.dsas.v1.GetGainSetRequest\x1a\x10.dsas.v1.GainSet\x12K\n\x0cListGainSets\x12\x1c.dsas.v1.ListGainSetsRequest\x1a\x1d.dsas.v1.ListGainSetsResponse\x12\x37\n\x04Step\x12\x14.dsas.v1.StepRequest\x1a\x15.dsas.v1.StepResponse(\x01\x30\x01\x12\x46\n\tStepBatch\x12\x19.dsas.v1.StepBatchRequest\x1a\x1a.dsas.v1.StepBatchResponse(\x01\x30\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'dsas.v1.shared_control_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_FAULTCODE']._serialized_start=1603
-  _globals['_FAULTCODE']._serialized_end=1890
-  _globals['_SYNTHESIZEREQUEST']._serialized_start=89
-  _globals['_SYNTHESIZEREQUEST']._serialized_end=225
-  _globals['_SYNTHESIZERESPONSE']._serialized_start=227
-  _globals['_SYNTHESIZERESPONSE']._serialized_end=299
-  _globals['_GETGAINSETREQUEST']._serialized_start=301
-  _globals['_GETGAINSETREQUEST']._serialized_end=332
-  _globals['_LISTGAINSETSREQUEST']._serialized_start=334
-  _globals['_LISTGAINSETSREQUEST']._serialized_end=394
-  _globals['_GAINSETSUMMARY']._serialized_start=397
-  _globals['_GAINSETSUMMARY']._serialized_end=646
-  _globals['_STOREFAULT']._serialized_start=648
-  _globals['_STOREFAULT']._serialized_end=689
-  _globals['_LISTGAINSETSRESPONSE']._serialized_start=692
-  _globals['_LISTGAINSETSRESPONSE']._serialized_end=820
-  _globals['_VEHICLESTATE']._serialized_start=823
-  _globals['_VEHICLESTATE']._serialized_end=1009
-  _globals['_STEPREQUEST']._serialized_start=1012
-  _globals['_STEPREQUEST']._serialized_end=1262
-  _globals['_STEPRESPONSE']._serialized_start=1265
-  _globals['_STEPRESPONSE']._serialized_end=1600
-  _globals['_SHAREDCONTROL']._serialized_start=1893
-  _globals['_SHAREDCONTROL']._serialized_end=2173
+  _globals['_FAULTCODE']._serialized_start=1925
+  _globals['_FAULTCODE']._serialized_end=2212
+  _globals['_STEPBATCHREQUEST']._serialized_start=88
+  _globals['_STEPBATCHREQUEST']._serialized_end=169
+  _globals['_VEHICLESAMPLE']._serialized_start=171
+  _globals['_VEHICLESAMPLE']._serialized_end=263
+  _globals['_STEPBATCHRESPONSE']._serialized_start=265
+  _globals['_STEPBATCHRESPONSE']._serialized_end=331
+  _globals['_VEHICLESTEPRESPONSE']._serialized_start=333
+  _globals['_VEHICLESTEPRESPONSE']._serialized_end=408
+  _globals['_SYNTHESIZEREQUEST']._serialized_start=411
+  _globals['_SYNTHESIZEREQUEST']._serialized_end=547
+  _globals['_SYNTHESIZERESPONSE']._serialized_start=549
+  _globals['_SYNTHESIZERESPONSE']._serialized_end=621
+  _globals['_GETGAINSETREQUEST']._serialized_start=623
+  _globals['_GETGAINSETREQUEST']._serialized_end=654
+  _globals['_LISTGAINSETSREQUEST']._serialized_start=656
+  _globals['_LISTGAINSETSREQUEST']._serialized_end=716
+  _globals['_GAINSETSUMMARY']._serialized_start=719
+  _globals['_GAINSETSUMMARY']._serialized_end=968
+  _globals['_STOREFAULT']._serialized_start=970
+  _globals['_STOREFAULT']._serialized_end=1011
+  _globals['_LISTGAINSETSRESPONSE']._serialized_start=1014
+  _globals['_LISTGAINSETSRESPONSE']._serialized_end=1142
+  _globals['_VEHICLESTATE']._serialized_start=1145
+  _globals['_VEHICLESTATE']._serialized_end=1331
+  _globals['_STEPREQUEST']._serialized_start=1334
+  _globals['_STEPREQUEST']._serialized_end=1584
+  _globals['_STEPRESPONSE']._serialized_start=1587
+  _globals['_STEPRESPONSE']._serialized_end=1922
+  _globals['_SHAREDCONTROL']._serialized_start=2215
+  _globals['_SHAREDCONTROL']._serialized_end=2567
 # @@protoc_insertion_point(module_scope)

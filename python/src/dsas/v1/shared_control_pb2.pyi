@@ -30,6 +30,38 @@ FAULT_CODE_STALE_SAMPLE: FaultCode
 FAULT_CODE_GAIN_SET_MISMATCH: FaultCode
 FAULT_CODE_OUTAGE: FaultCode
 
+class StepBatchRequest(_message.Message):
+    __slots__ = ("gain_set_ids", "samples")
+    GAIN_SET_IDS_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    gain_set_ids: _containers.RepeatedScalarFieldContainer[str]
+    samples: _containers.RepeatedCompositeFieldContainer[VehicleSample]
+    def __init__(self, gain_set_ids: _Optional[_Iterable[str]] = ..., samples: _Optional[_Iterable[_Union[VehicleSample, _Mapping]]] = ...) -> None: ...
+
+class VehicleSample(_message.Message):
+    __slots__ = ("vehicle", "gain_set_index", "step")
+    VEHICLE_FIELD_NUMBER: _ClassVar[int]
+    GAIN_SET_INDEX_FIELD_NUMBER: _ClassVar[int]
+    STEP_FIELD_NUMBER: _ClassVar[int]
+    vehicle: int
+    gain_set_index: int
+    step: StepRequest
+    def __init__(self, vehicle: _Optional[int] = ..., gain_set_index: _Optional[int] = ..., step: _Optional[_Union[StepRequest, _Mapping]] = ...) -> None: ...
+
+class StepBatchResponse(_message.Message):
+    __slots__ = ("results",)
+    RESULTS_FIELD_NUMBER: _ClassVar[int]
+    results: _containers.RepeatedCompositeFieldContainer[VehicleStepResponse]
+    def __init__(self, results: _Optional[_Iterable[_Union[VehicleStepResponse, _Mapping]]] = ...) -> None: ...
+
+class VehicleStepResponse(_message.Message):
+    __slots__ = ("vehicle", "step")
+    VEHICLE_FIELD_NUMBER: _ClassVar[int]
+    STEP_FIELD_NUMBER: _ClassVar[int]
+    vehicle: int
+    step: StepResponse
+    def __init__(self, vehicle: _Optional[int] = ..., step: _Optional[_Union[StepResponse, _Mapping]] = ...) -> None: ...
+
 class SynthesizeRequest(_message.Message):
     __slots__ = ("vehicle", "driver", "design")
     VEHICLE_FIELD_NUMBER: _ClassVar[int]

@@ -55,6 +55,11 @@ class SharedControlStub:
                 request_serializer=dsas_dot_v1_dot_shared__control__pb2.StepRequest.SerializeToString,
                 response_deserializer=dsas_dot_v1_dot_shared__control__pb2.StepResponse.FromString,
                 _registered_method=True)
+        self.StepBatch = channel.stream_stream(
+                '/dsas.v1.SharedControl/StepBatch',
+                request_serializer=dsas_dot_v1_dot_shared__control__pb2.StepBatchRequest.SerializeToString,
+                response_deserializer=dsas_dot_v1_dot_shared__control__pb2.StepBatchResponse.FromString,
+                _registered_method=True)
 
 
 class SharedControlServicer:
@@ -90,6 +95,17 @@ class SharedControlServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def StepBatch(self, request_iterator, context):
+        """Many vehicles on one stream: each message carries the samples of any number of vehicles and is
+        answered by one message with their responses in the same order. Per vehicle everything is as on its
+        own Step stream (the same law, safety stage, seq/t checks, faults and ramp; torques bit for bit
+        those of Step); a vehicle's fault never fails the batch. A declared gain_set_id that is malformed or
+        not found ends the stream (INVALID_ARGUMENT / NOT_FOUND naming gain_set_ids[k]).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_SharedControlServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -112,6 +128,11 @@ def add_SharedControlServicer_to_server(servicer, server):
                     servicer.Step,
                     request_deserializer=dsas_dot_v1_dot_shared__control__pb2.StepRequest.FromString,
                     response_serializer=dsas_dot_v1_dot_shared__control__pb2.StepResponse.SerializeToString,
+            ),
+            'StepBatch': grpc.stream_stream_rpc_method_handler(
+                    servicer.StepBatch,
+                    request_deserializer=dsas_dot_v1_dot_shared__control__pb2.StepBatchRequest.FromString,
+                    response_serializer=dsas_dot_v1_dot_shared__control__pb2.StepBatchResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -222,6 +243,33 @@ class SharedControl:
             '/dsas.v1.SharedControl/Step',
             dsas_dot_v1_dot_shared__control__pb2.StepRequest.SerializeToString,
             dsas_dot_v1_dot_shared__control__pb2.StepResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def StepBatch(request_iterator,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.stream_stream(
+            request_iterator,
+            target,
+            '/dsas.v1.SharedControl/StepBatch',
+            dsas_dot_v1_dot_shared__control__pb2.StepBatchRequest.SerializeToString,
+            dsas_dot_v1_dot_shared__control__pb2.StepBatchResponse.FromString,
             options,
             channel_credentials,
             insecure,
