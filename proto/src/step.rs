@@ -82,6 +82,38 @@ impl pb::StepResponse {
         }
     }
 
+    /// [`Self::from_law`] written over `self`, keeping its allocations (the memberships' and the
+    /// strings'): every field is set, so the result is the same message (test
+    /// `a_reused_response_is_the_fresh_one`). The Step path keeps `from_law`: building the message
+    /// afresh measured 86 ns a message against 101 ns through this (`cargo bench -p dsas-server --bench
+    /// batch`).
+    pub fn set_from_law(&mut self, seq: u64, out: &LawOutput) {
+        self.seq = seq;
+        self.assist_torque = out.assist_torque;
+        self.u = out.u;
+        self.u_sat = out.u_sat;
+        self.saturated = out.saturated;
+        self.mu = out.mu;
+        self.theta_d = out.theta_d;
+        self.memberships.clear();
+        self.memberships.extend_from_slice(&out.memberships);
+        self.lyapunov = out.lyapunov;
+        self.in_invariant_set = out.in_invariant_set;
+        self.fault.clear();
+        self.fault_field.clear();
+        match out.fault {
+            Some(f) => {
+                self.fault.push_str(&f.message());
+                self.fault_code = fault_code(f.code).into();
+                self.fault_field.push_str(f.field);
+            }
+            None => self.fault_code = pb::FaultCode::None.into(),
+        }
+        self.ramping = out.ramping;
+        self.feedforward = out.feedforward;
+        self.beyond_curvature_bound = out.beyond_curvature_bound;
+    }
+
     /// The fault of this reply, if any.
     pub fn law_fault(&self) -> Result<Option<Fault>, StepDecodeError> {
         if self.fault_code == pb::FaultCode::None as i32 {
@@ -193,6 +225,35 @@ mod tests {
         };
         let s = none.sample();
         assert_eq!((s.state, s.driver_state), ([None; 6], None));
+    }
+
+    /// Written over a used message (the other outcome: a fault over a good answer and back),
+    /// `set_from_law` gives exactly the message `from_law` builds.
+    #[test]
+    fn a_reused_response_is_the_fresh_one() {
+        let good = LawOutput {
+            assist_torque: 1.5,
+            u: 2.0,
+            u_sat: 2.0,
+            mu: 0.7,
+            theta_d: 0.1,
+            memberships: [0.125; 8],
+            lyapunov: 0.3,
+            in_invariant_set: true,
+            feedforward: 0.2,
+            ..Default::default()
+        };
+        let bad = LawOutput {
+            assist_torque: 1.45,
+            ramping: true,
+            fault: Some(Fault::new(FaultCode::MissingInput, "driver_state")),
+            ..Default::default()
+        };
+        let mut r = pb::StepResponse::from_law(1, &good);
+        for (seq, out) in [(2, &bad), (3, &good), (4, &bad)] {
+            r.set_from_law(seq, out);
+            assert_eq!(r, pb::StepResponse::from_law(seq, out));
+        }
     }
 
     #[test]

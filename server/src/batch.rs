@@ -4,7 +4,6 @@
 //! vehicle's `seq`/`t` checks, faults and torque ramp are exactly those of Step
 //! ([`crate::step::evaluate`] does the work for both). A vehicle's fault never fails the batch.
 
-use std::collections::hash_map::Entry;
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -19,7 +18,7 @@ use tonic::{Status, Streaming};
 use crate::core::{parse_id, Core};
 use crate::error::{inbound_status, ServiceError};
 use crate::metrics::Metrics;
-use crate::step::{evaluate, Active, StepTimeouts};
+use crate::step::{stage_output, Active, StepTimeouts};
 
 /// Most gain sets one StepBatch stream may declare.
 pub const MAX_BATCH_GAIN_SETS: usize = 1024;
@@ -34,12 +33,16 @@ struct Vehicle {
     stage: SafetyStage,
 }
 
+/// Vehicles below this number are kept in a table indexed by it (the usual 0..N), others in a map.
+const DENSE_VEHICLES: u32 = 1 << 16;
+
 /// The state of one StepBatch stream: the declared gain sets and the vehicles seen so far.
 #[derive(Debug)]
 pub struct Batch {
     ids: Vec<String>,
     laws: Vec<PdcLaw>,
-    vehicles: HashMap<u32, Vehicle>,
+    dense: Vec<Option<Vehicle>>,
+    sparse: HashMap<u32, Option<Vehicle>>,
     ramp_rate: f64,
 }
 
@@ -49,7 +52,8 @@ impl Batch {
         Batch {
             ids: Vec::new(),
             laws: Vec::new(),
-            vehicles: HashMap::new(),
+            dense: Vec::new(),
+            sparse: HashMap::new(),
             ramp_rate,
         }
     }
@@ -65,53 +69,59 @@ impl Batch {
         self.ids.len()
     }
 
-    /// The answer to one message's samples, in their order. `out` is cleared and refilled (its
-    /// allocation is kept); returns how many of the samples were answered with a fault.
+    /// The answer to one message's samples, in their order, written over `out` (its elements and their
+    /// memberships and strings are reused: no allocation per vehicle once `out` has held as many);
+    /// returns how many of the samples were answered with a fault.
     pub fn answer(
         &mut self,
         samples: &[pb::VehicleSample],
         out: &mut Vec<pb::VehicleStepResponse>,
     ) -> u64 {
-        out.clear();
+        out.truncate(samples.len());
         let absent = pb::StepRequest::default();
         let mut faults = 0;
-        for s in samples {
+        for (k, s) in samples.iter().enumerate() {
             let req = s.step.as_ref().unwrap_or(&absent);
-            let step = match self.vehicles.entry(s.vehicle) {
-                Entry::Occupied(v) => {
-                    let v = v.into_mut();
-                    if v.index == s.gain_set_index {
-                        evaluate(&self.ids[v.index as usize], &mut v.stage, req)
-                    } else {
-                        let out = v.stage.reject(req.seq, req.t, index_fault());
-                        pb::StepResponse::from_law(req.seq, &out)
-                    }
+            let slot = if s.vehicle < DENSE_VEHICLES {
+                let i = s.vehicle as usize;
+                if i >= self.dense.len() {
+                    self.dense.resize_with(i + 1, || None);
                 }
-                Entry::Vacant(e) => match self.laws.get(s.gain_set_index as usize) {
+                &mut self.dense[i]
+            } else {
+                self.sparse.entry(s.vehicle).or_default()
+            };
+            let law_out = match slot {
+                Some(v) if v.index == s.gain_set_index => {
+                    stage_output(&self.ids[v.index as usize], &mut v.stage, req)
+                }
+                Some(v) => v.stage.reject(req.seq, req.t, index_fault()),
+                None => match self.laws.get(s.gain_set_index as usize) {
                     Some(law) => {
-                        let v = e.insert(Vehicle {
+                        let v = slot.insert(Vehicle {
                             index: s.gain_set_index,
                             stage: SafetyStage::new(law.clone(), self.ramp_rate),
                         });
-                        evaluate(&self.ids[v.index as usize], &mut v.stage, req)
+                        stage_output(&self.ids[v.index as usize], &mut v.stage, req)
                     }
                     // No gain set, so no stage yet: the torque is 0 (nothing was ever applied).
-                    None => pb::StepResponse::from_law(
-                        req.seq,
-                        &LawOutput {
-                            fault: Some(index_fault()),
-                            ..Default::default()
-                        },
-                    ),
+                    None => LawOutput {
+                        fault: Some(index_fault()),
+                        ..Default::default()
+                    },
                 },
             };
-            if step.fault_code != pb::FaultCode::None as i32 {
+            if law_out.fault.is_some() {
                 faults += 1;
             }
-            out.push(pb::VehicleStepResponse {
-                vehicle: s.vehicle,
-                step: Some(step),
-            });
+            if k == out.len() {
+                out.push(pb::VehicleStepResponse::default());
+            }
+            let r = &mut out[k];
+            r.vehicle = s.vehicle;
+            r.step
+                .get_or_insert_with(Default::default)
+                .set_from_law(req.seq, &law_out);
         }
         faults
     }
@@ -165,7 +175,6 @@ pub fn start(
     tokio::spawn(async move {
         let _active = active;
         let mut batch = Batch::new(fault_ramp_rate);
-        let mut buffer = Vec::new();
         let mut first = true;
         loop {
             let (limit, what) = if first {
@@ -203,11 +212,10 @@ pub fn start(
                 let _ = tx.send(Err(s)).await;
                 return;
             }
-            let faults = batch.answer(&req.samples, &mut buffer);
+            let mut results = Vec::with_capacity(req.samples.len());
+            let faults = batch.answer(&req.samples, &mut results);
             count(&metrics, req.samples.len() as u64, faults);
-            let resp = pb::StepBatchResponse {
-                results: std::mem::take(&mut buffer),
-            };
+            let resp = pb::StepBatchResponse { results };
             if tx.send(Ok(resp)).await.is_err() {
                 return;
             }
@@ -243,6 +251,7 @@ fn count(metrics: &Metrics, samples: u64, faults: u64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::step::evaluate;
     use dsas_control::gainset::Matrix;
     use dsas_control::{GainSet, Problem};
 

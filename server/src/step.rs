@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
+use dsas_control::law::LawOutput;
 use dsas_control::safety::{Fault, FaultCode, SafetyStage};
 use dsas_proto::v1 as pb;
 use tokio::sync::{watch, OwnedSemaphorePermit};
@@ -21,7 +22,13 @@ use crate::metrics::Metrics;
 
 /// One Step message of the stream of gain set `id` through its safety stage and the law.
 pub fn evaluate(id: &str, stage: &mut SafetyStage, req: &pb::StepRequest) -> pb::StepResponse {
-    let out = if !req.gain_set_id.is_empty() && !req.gain_set_id.eq_ignore_ascii_case(id) {
+    pb::StepResponse::from_law(req.seq, &stage_output(id, stage, req))
+}
+
+/// What [`evaluate`] answers, before it becomes a message: a `gain_set_id` other than the stream's is
+/// a fault, anything else goes through the safety stage.
+pub fn stage_output(id: &str, stage: &mut SafetyStage, req: &pb::StepRequest) -> LawOutput {
+    if !req.gain_set_id.is_empty() && !req.gain_set_id.eq_ignore_ascii_case(id) {
         stage.reject(
             req.seq,
             req.t,
@@ -29,8 +36,7 @@ pub fn evaluate(id: &str, stage: &mut SafetyStage, req: &pb::StepRequest) -> pb:
         )
     } else {
         stage.step(req.seq, req.t, &req.sample())
-    };
-    pb::StepResponse::from_law(req.seq, &out)
+    }
 }
 
 type Resolve = Pin<
