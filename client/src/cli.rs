@@ -245,6 +245,10 @@ pub(crate) struct FleetArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub(crate) json: bool,
+    /// All clients on one StepBatch stream: the vehicles simulated in this process in parallel, one
+    /// message a step for all of them (no per-client files).
+    #[arg(long)]
+    pub(crate) batch: bool,
 }
 
 #[cfg(feature = "demo")]

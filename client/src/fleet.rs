@@ -30,6 +30,9 @@ pub struct FleetOptions {
     pub out: Option<PathBuf>,
     /// The server's Prometheus endpoint (`http://host:port/metrics`), to report its synthesis count.
     pub metrics_url: Option<String>,
+    /// All vehicles on one `StepBatch` stream, simulated in this process in parallel (rayon), in
+    /// lockstep with the server: one message per step for all of them.
+    pub batch: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -93,6 +96,9 @@ pub struct FleetReport {
     pub reconnects: u64,
     pub failed_clients: usize,
     pub errors: Vec<String>,
+    /// `--batch`: the round trips of the StepBatch messages (each vehicle's step waits for its batch, so
+    /// `step_latency` is the same figure).
+    pub batch_round_trip: Option<Latency>,
     pub per_client: Vec<ClientReport>,
 }
 
@@ -117,15 +123,20 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
         }
     }
     let base = scenario::build(o.scenario, &o.scenario_options)?;
+    if o.batch {
+        if o.out.is_some() {
+            return Err(ClientError::usage(
+                "--out: a --batch fleet keeps no traces (run the vehicles one stream each for files)",
+            ));
+        }
+        return run_batched(o, &base);
+    }
     let t0 = Instant::now();
     let barrier = Arc::new(Barrier::new(o.clients));
     let results = Arc::new(Mutex::new(Vec::with_capacity(o.clients)));
     let mut threads = Vec::with_capacity(o.clients);
     for i in 0..o.clients {
-        let mut scn = base.clone();
-        let j = i % o.vehicles;
-        scn.problem.vehicle.mass_kg += 100.0 * j as f64;
-        scn.config.vehicle = scn.problem.vehicle;
+        let scn = client_scenario(&base, i, o.vehicles);
         let cfg = o.remote.clone();
         let barrier = barrier.clone();
         let results = results.clone();
@@ -176,12 +187,7 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
                 .map(|e| format!("client {}: {e}", d.report.client))
         })
         .collect();
-    let server_syntheses_total = match &o.metrics_url {
-        Some(u) => {
-            Some(dsas_proto::metrics::fetch(u, "dsas_syntheses_total").context("--metrics")?)
-        }
-        None => None,
-    };
+    let server_syntheses_total = server_syntheses(o)?;
     let report = FleetReport {
         server: o.remote.url.clone(),
         scenario: base.name.clone(),
@@ -207,9 +213,228 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
         reconnects: done.iter().map(|d| d.report.reconnects).sum(),
         failed_clients: errors.len(),
         errors,
+        batch_round_trip: None,
         per_client: done.into_iter().map(|d| d.report).collect(),
     };
     Ok(report)
+}
+
+/// The server's `dsas_syntheses_total`, when `--metrics` was given.
+fn server_syntheses(o: &FleetOptions) -> Result<Option<f64>, ClientError> {
+    o.metrics_url
+        .as_ref()
+        .map(|u| dsas_proto::metrics::fetch(u, "dsas_syntheses_total").context("--metrics"))
+        .transpose()
+}
+
+/// The scenario of client `i`: the base one with vehicle `i % vehicles` (+100 kg each).
+fn client_scenario(base: &scenario::Scenario, i: usize, vehicles: usize) -> scenario::Scenario {
+    let mut scn = base.clone();
+    scn.problem.vehicle.mass_kg += 100.0 * (i % vehicles) as f64;
+    scn.config.vehicle = scn.problem.vehicle;
+    scn
+}
+
+/// `--batch`: every vehicle on one StepBatch stream. Per step: all vehicles measure (in parallel), one
+/// message carries their samples, its answer is applied to each (in parallel). A lost stream is an
+/// outage for every vehicle of that step; it is opened again after the reconnection backoff, declaring
+/// the gain sets again (the server's stages start afresh; the client ramps each torque as after any
+/// outage). No trace is kept: each vehicle's constraint check runs on the fly.
+fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetReport, ClientError> {
+    use rayon::prelude::*;
+
+    let t0 = Instant::now();
+    let n = o.clients;
+    let designs = o.vehicles.min(n);
+    let scns: Vec<scenario::Scenario> = (0..n)
+        .map(|i| client_scenario(base, i, o.vehicles))
+        .collect();
+    let mut remote = Remote::new(o.remote.clone())?;
+    let mut gain_sets = Vec::with_capacity(designs);
+    for scn in &scns[..designs] {
+        let t = Instant::now();
+        let (g, cached) = remote.synthesize(&scn.problem)?;
+        gain_sets.push((g, cached, t.elapsed().as_secs_f64()));
+    }
+    let ids: Vec<String> = gain_sets.iter().map(|(g, _, _)| g.id.clone()).collect();
+    let synth_end = Instant::now();
+
+    let mut vehicles: Vec<crate::sim::Vehicle<'_>> = scns
+        .iter()
+        .map(|s| crate::sim::Vehicle::new(&s.config, &s.road, o.remote.url.clone()))
+        .collect();
+    let mut max_abs = vec![crate::report::summary::MaxAbs::default(); n];
+    let steps = vehicles[0].steps();
+    let dt = base.config.dt_s;
+    let cfg = remote.config().clone();
+    let mut stream: Option<crate::remote::BatchStream> = None;
+    let (mut opened, mut delay, mut next_attempt) = (0u64, std::time::Duration::ZERO, None);
+    let mut rtts: Vec<u32> = Vec::with_capacity(steps as usize);
+    let start = Instant::now();
+    for k in 0..steps {
+        if let Some(f) = o.realtime {
+            let due = start + std::time::Duration::from_secs_f64(k as f64 * dt / f);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+        let samples: Vec<dsas_proto::v1::VehicleSample> = vehicles
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, v)| {
+                let (seq, t, input) = v.measure();
+                dsas_proto::v1::VehicleSample {
+                    vehicle: i as u32,
+                    gain_set_index: (i % designs) as u32,
+                    step: Some(dsas_proto::v1::StepRequest::from_law_input(
+                        String::new(),
+                        seq,
+                        t,
+                        &input,
+                    )),
+                }
+            })
+            .collect();
+        let sent = Instant::now();
+        let answer = match stream.as_mut() {
+            Some(s) => remote.exchange_batch(
+                s,
+                dsas_proto::v1::StepBatchRequest {
+                    gain_set_ids: Vec::new(),
+                    samples,
+                },
+            ),
+            None if next_attempt.is_some_and(|at| sent < at) => Err(ClientError::Protocol(
+                "disconnected, waiting to reconnect".into(),
+            )),
+            None => remote
+                .open_batch(dsas_proto::v1::StepBatchRequest {
+                    gain_set_ids: ids.clone(),
+                    samples,
+                })
+                .map(|(s, r)| {
+                    stream = Some(s);
+                    opened += 1;
+                    delay = std::time::Duration::ZERO;
+                    next_attempt = None;
+                    r
+                }),
+        };
+        let answers: Vec<Result<dsas_control::LawOutput, crate::sim::Unavailable>> =
+            match answer.and_then(|r| check_batch(r, n, k)) {
+                Ok(r) => {
+                    rtts.push(sent.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32);
+                    r.results
+                        .iter()
+                        .map(|v| {
+                            let step = v.step.as_ref().expect("checked");
+                            dsas_control::LawOutput::try_from(step)
+                                .map_err(|e| crate::sim::Unavailable(e.to_string()))
+                        })
+                        .collect()
+                }
+                Err(e) => {
+                    let why = format!("{}: {e}", cfg.url);
+                    if stream.take().is_some() || next_attempt.is_none_or(|at| sent >= at) {
+                        remote.disconnect();
+                        delay = if delay.is_zero() {
+                            cfg.backoff_min
+                        } else {
+                            (delay * 2).min(cfg.backoff_max)
+                        };
+                        next_attempt = Some(Instant::now() + delay);
+                    }
+                    vec![Err(crate::sim::Unavailable(why)); n]
+                }
+            };
+        vehicles
+            .par_iter_mut()
+            .zip(answers.into_par_iter())
+            .zip(max_abs.par_iter_mut())
+            .for_each(|((v, a), m)| m.add(&v.advance(a)));
+    }
+    let ended = Instant::now();
+    let reconnects = opened.saturating_sub(1);
+    let per_client: Vec<ClientReport> = vehicles
+        .into_iter()
+        .zip(max_abs)
+        .enumerate()
+        .map(|(i, (v, m))| {
+            let stats = v.finish(reconnects);
+            let (g, cached, secs) = &gain_sets[i % designs];
+            ClientReport {
+                client: i,
+                gain_set_id: g.id.clone(),
+                vehicle_mass_kg: scns[i].problem.vehicle.mass_kg,
+                cached: *cached,
+                synthesize_seconds: if i < designs { *secs } else { 0.0 },
+                steps: stats.steps,
+                outage_steps: stats.outage_steps,
+                reconnects: stats.reconnects,
+                constraints_respected: m.respects(&scns[i].problem.design.constraints),
+                wall_seconds: stats.wall_seconds,
+                error: None,
+            }
+        })
+        .collect();
+    let step_phase = (ended - synth_end).as_secs_f64();
+    let steps_total = steps * n as u64;
+    let round_trip = Latency::of(rtts);
+    let server_syntheses_total = server_syntheses(o)?;
+    let mut distinct = ids.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    let synthesised = gain_sets.iter().filter(|(_, cached, _)| !cached).count();
+    Ok(FleetReport {
+        server: o.remote.url.clone(),
+        scenario: base.name.clone(),
+        clients: n,
+        realtime: o.realtime,
+        distinct_gain_sets: distinct.len(),
+        gain_sets_synthesised: synthesised,
+        server_syntheses_total,
+        synthesize_phase_seconds: (synth_end - t0).as_secs_f64(),
+        step_phase_seconds: step_phase,
+        steps_total,
+        steps_per_second: if step_phase > 0.0 {
+            steps_total as f64 / step_phase
+        } else {
+            0.0
+        },
+        step_latency: round_trip,
+        outage_steps: per_client.iter().map(|c| c.outage_steps).sum(),
+        reconnects,
+        failed_clients: 0,
+        errors: Vec::new(),
+        batch_round_trip: Some(round_trip),
+        per_client,
+    })
+}
+
+/// A batch answer must have one result per vehicle, in order, for step `k`.
+fn check_batch(
+    r: dsas_proto::v1::StepBatchResponse,
+    n: usize,
+    k: u64,
+) -> Result<dsas_proto::v1::StepBatchResponse, ClientError> {
+    if r.results.len() != n {
+        return Err(ClientError::Protocol(format!(
+            "{} results for {n} vehicles",
+            r.results.len()
+        )));
+    }
+    for (i, v) in r.results.iter().enumerate() {
+        match &v.step {
+            Some(s) if v.vehicle as usize == i && s.seq == k => {}
+            _ => {
+                return Err(ClientError::Protocol(format!(
+                    "result {i} is not vehicle {i}'s answer to step {k}"
+                )))
+            }
+        }
+    }
+    Ok(r)
 }
 
 fn client(

@@ -181,6 +181,7 @@ fn cmd_fleet(a: FleetArgs) -> Result<(), ClientError> {
         realtime: a.scenario_args.realtime,
         out: a.out.clone(),
         metrics_url: a.metrics.clone(),
+        batch: a.batch,
     };
     let pb = spinner(
         a.quiet || a.json,

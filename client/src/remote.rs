@@ -247,6 +247,76 @@ fn stream_status(s: &Status) -> ClientError {
     }
 }
 
+/// Send `m` on a stream's request side.
+async fn send<T>(tx: &mpsc::Sender<T>, m: T) -> Result<(), ClientError> {
+    tx.send(m)
+        .await
+        .map_err(|_| ClientError::Protocol("the stream closed".into()))
+}
+
+/// The next answer on a stream's response side (its end is an error: lockstep expects one).
+async fn answer<T>(rx: &mut Streaming<T>) -> Result<T, ClientError> {
+    match rx.message().await {
+        Ok(Some(r)) => Ok(r),
+        Ok(None) => Err(ClientError::Protocol("the server ended the stream".into())),
+        Err(s) => Err(stream_status(&s)),
+    }
+}
+
+/// A `StepBatch` stream (many vehicles per message, `dsas fleet --batch`), in lockstep.
+#[derive(Debug)]
+pub struct BatchStream {
+    tx: mpsc::Sender<pb::StepBatchRequest>,
+    rx: Streaming<pb::StepBatchResponse>,
+}
+
+impl Remote {
+    /// Open a `StepBatch` stream and send `first` (which declares the gain sets) on it, within
+    /// `connect_timeout + step_timeout`; returns the stream and the first answer.
+    pub fn open_batch(
+        &mut self,
+        first: pb::StepBatchRequest,
+    ) -> Result<(BatchStream, pb::StepBatchResponse), ClientError> {
+        let mut client = self.client()?;
+        let (tx, rx) = mpsc::channel(2);
+        let req = self.request(ReceiverStream::new(rx));
+        let fut = async move {
+            send(&tx, first).await?;
+            let mut rx = client
+                .step_batch(req)
+                .await
+                .map_err(|s| stream_status(&s))?
+                .into_inner();
+            let r = answer(&mut rx).await?;
+            Ok((BatchStream { tx, rx }, r))
+        };
+        self.within(self.cfg.connect_timeout + self.cfg.step_timeout, fut)
+    }
+
+    /// One message on `s` and its answer, within `step_timeout`.
+    pub fn exchange_batch(
+        &self,
+        s: &mut BatchStream,
+        req: pb::StepBatchRequest,
+    ) -> Result<pb::StepBatchResponse, ClientError> {
+        let fut = async {
+            send(&s.tx, req).await?;
+            answer(&mut s.rx).await
+        };
+        self.within(self.cfg.step_timeout, fut)
+    }
+
+    /// Drop the connection (the next call connects again).
+    pub fn disconnect(&mut self) {
+        self.channel = None;
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &RemoteConfig {
+        &self.cfg
+    }
+}
+
 #[derive(Debug)]
 struct StepStream {
     tx: mpsc::Sender<pb::StepRequest>,
@@ -320,19 +390,14 @@ impl RemoteController {
         );
         let timeout = self.remote.cfg.connect_timeout + self.remote.cfg.step_timeout;
         let fut = async move {
-            tx.send(first)
-                .await
-                .map_err(|_| ClientError::Protocol("the stream closed".into()))?;
-            let mut inbound = client
+            send(&tx, first).await?;
+            let mut rx = client
                 .step(req)
                 .await
                 .map_err(|s| stream_status(&s))?
                 .into_inner();
-            match inbound.message().await {
-                Ok(Some(r)) => Ok((StepStream { tx, rx: inbound }, r)),
-                Ok(None) => Err(ClientError::Protocol("the server ended the stream".into())),
-                Err(s) => Err(stream_status(&s)),
-            }
+            let r = answer(&mut rx).await?;
+            Ok((StepStream { tx, rx }, r))
         };
         self.remote.within(timeout, fut)
     }
@@ -378,14 +443,8 @@ impl RemoteController {
         let timeout = self.remote.cfg.step_timeout;
         let s = self.stream.as_mut().expect("connected");
         let fut = async {
-            s.tx.send(req)
-                .await
-                .map_err(|_| ClientError::Protocol("the stream closed".into()))?;
-            match s.rx.message().await {
-                Ok(Some(r)) => Ok(r),
-                Ok(None) => Err(ClientError::Protocol("the server ended the stream".into())),
-                Err(st) => Err(stream_status(&st)),
-            }
+            send(&s.tx, req).await?;
+            answer(&mut s.rx).await
         };
         self.remote.within(timeout, fut)
     }

@@ -168,6 +168,39 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
     assert_eq!(f["outage_steps"], 0);
     assert!(f["step_latency"]["p50_us"].as_f64().unwrap() > 0.0);
 
+    // 2b. The same fleet on one StepBatch stream: every vehicle's step answered, one message a step.
+    let out = dsas(&[
+        "fleet",
+        "--server",
+        &url,
+        "--clients",
+        "4",
+        "--scenario",
+        "wind-gust",
+        "--duration",
+        "2",
+        "--batch",
+        "--json",
+    ]);
+    let b: serde_json::Value = serde_json::from_slice(&out.stdout).expect("batch fleet json");
+    assert_eq!(b["clients"], 4);
+    assert_eq!(b["failed_clients"], 0);
+    assert_eq!(b["steps_total"], 8000);
+    assert_eq!(b["outage_steps"], 0);
+    assert_eq!(b["batch_round_trip"]["samples"], 2000, "{b}");
+    for (x, y) in f["per_client"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(b["per_client"].as_array().unwrap())
+    {
+        assert_eq!(x["gain_set_id"], y["gain_set_id"]);
+        assert_eq!(x["constraints_respected"], y["constraints_respected"]);
+        assert_eq!(y["steps"], 2000);
+    }
+    assert_eq!(server.metric("dsas_step_batch_streams_total"), 1.0);
+    assert_eq!(server.metric("dsas_syntheses_total"), 1.0);
+
     // 3. Kill the server mid-run; restart it on the same port and store.
     let kill_dir = tmp.path().join("kill");
     let mut child = Command::new(DSAS)

@@ -21,7 +21,7 @@ pub struct MaxAbs {
 }
 
 impl MaxAbs {
-    fn add(&mut self, s: &Sample) {
+    pub(crate) fn add(&mut self, s: &Sample) {
         let m = |a: &mut f64, v: f64| *a = a.max(v.abs());
         m(&mut self.y_front, s.y_front);
         m(&mut self.r, s.r);

@@ -10,11 +10,11 @@
 use dsas_control::driver::DriverModel;
 use dsas_control::params::{DriverParams, VehicleParams};
 use dsas_control::safety::DEFAULT_RAMP_RATE;
-use dsas_control::{LawInput, TorqueRamp};
+use dsas_control::{LawInput, LawOutput, TorqueRamp};
 use nalgebra::Vector6;
 use serde::Serialize;
 
-use super::controller::Controller;
+use super::controller::{Controller, Unavailable};
 use super::driver::{HumanDriver, HumanDriverParams, Perception};
 use super::fastmath;
 use super::profile::Profile;
@@ -157,64 +157,133 @@ enum Driver {
     Linear(DriverModel),
 }
 
-/// Run `cfg` on `road` with `controller`, handing every sample to `observe`.
-pub fn run(
-    cfg: &SimConfig,
-    road: &Road,
-    controller: &mut dyn Controller,
-    mut observe: impl FnMut(&Sample),
-) -> RunStats {
-    let t0 = std::time::Instant::now();
-    let vp = &cfg.vehicle;
-    let plant = Plant::new(vp, &cfg.plant);
-    let dt = cfg.dt_s;
-    let steps = (cfg.duration_s / dt).round() as u64;
-    let mut driver = match &cfg.driver {
-        DriverKind::Human(p) => Driver::Human(HumanDriver::new(p, vp.steering_ratio, dt)),
-        DriverKind::Linear(d) => Driver::Linear(DriverModel::new(vp, d)),
-    };
-    let (near_t, far_t) = match &cfg.driver {
-        DriverKind::Human(p) => (p.near_preview_s, p.far_preview_s),
-        DriverKind::Linear(_) => (vp.preview_time_s, 2.0),
-    };
-    let mut regulator = SpeedRegulator::default();
-    let mut x: PlantState = [
-        cfg.start_s,
-        cfg.start_offset_m,
-        cfg.start_heading_rad,
-        cfg.start_speed_mps,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    ];
-    let (mut hint, mut la_hint, mut k_hint, mut near_hint, mut far_hint) =
-        (0usize, 0usize, 0usize, 0usize, 0usize);
-    let mut int_cursor = RoadCursor::default();
-    let mut stats = RunStats {
-        controller: controller.describe(),
-        ..Default::default()
-    };
-    let y_front_arm = vp.front_axle_distance_m - vp.look_ahead_m;
-    let mut la_guess: Option<f64> = None;
-    let mut ego_lane = cfg.lanes.map(EgoLane::new);
-    // An outage ramps the torque down (and the return up) as the safety stage does a fault.
-    let mut outage_ramp = TorqueRamp::new(DEFAULT_RAMP_RATE);
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        let mut m = measure(road, vp, &x, &mut hint, &mut la_hint, la_guess);
-        if let Some(ego) = ego_lane.as_mut() {
+/// What a step measured, kept from [`Vehicle::measure`] to [`Vehicle::advance`].
+#[derive(Debug, Clone, Copy)]
+struct Measured {
+    t: f64,
+    s: f64,
+    v_x: f64,
+    m: LaneMeasurement,
+    th_near: f64,
+    th_far: f64,
+    engagement: f64,
+    t_d: f64,
+    ds: f64,
+    input: LawInput,
+}
+
+/// One simulated vehicle, a step at a time: [`Vehicle::measure`] gives the sample the controller sees,
+/// [`Vehicle::advance`] applies its answer and integrates one step. [`run`] is this loop with one
+/// controller; a fleet can step many vehicles against one batched controller the same way.
+pub struct Vehicle<'a> {
+    cfg: &'a SimConfig,
+    road: &'a Road,
+    plant: Plant,
+    steps: u64,
+    driver: Driver,
+    near_t: f64,
+    far_t: f64,
+    regulator: SpeedRegulator,
+    x: PlantState,
+    hints: [usize; 5],
+    int_cursor: RoadCursor,
+    stats: RunStats,
+    y_front_arm: f64,
+    la_guess: Option<f64>,
+    ego_lane: Option<EgoLane>,
+    outage_ramp: TorqueRamp,
+    k: u64,
+    measured: Option<Measured>,
+    started: std::time::Instant,
+}
+
+impl std::fmt::Debug for Vehicle<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Vehicle")
+            .field("step", &self.k)
+            .field("steps", &self.steps)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'a> Vehicle<'a> {
+    /// The vehicle of `cfg` at its start on `road`; `controller` names the control source in the stats.
+    pub fn new(cfg: &'a SimConfig, road: &'a Road, controller: String) -> Self {
+        let vp = &cfg.vehicle;
+        let dt = cfg.dt_s;
+        let driver = match &cfg.driver {
+            DriverKind::Human(p) => Driver::Human(HumanDriver::new(p, vp.steering_ratio, dt)),
+            DriverKind::Linear(d) => Driver::Linear(DriverModel::new(vp, d)),
+        };
+        let (near_t, far_t) = match &cfg.driver {
+            DriverKind::Human(p) => (p.near_preview_s, p.far_preview_s),
+            DriverKind::Linear(_) => (vp.preview_time_s, 2.0),
+        };
+        Vehicle {
+            cfg,
+            road,
+            plant: Plant::new(vp, &cfg.plant),
+            steps: (cfg.duration_s / dt).round() as u64,
+            driver,
+            near_t,
+            far_t,
+            regulator: SpeedRegulator::default(),
+            x: [
+                cfg.start_s,
+                cfg.start_offset_m,
+                cfg.start_heading_rad,
+                cfg.start_speed_mps,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ],
+            hints: [0; 5],
+            int_cursor: RoadCursor::default(),
+            stats: RunStats {
+                controller,
+                ..Default::default()
+            },
+            y_front_arm: vp.front_axle_distance_m - vp.look_ahead_m,
+            la_guess: None,
+            ego_lane: cfg.lanes.map(EgoLane::new),
+            // An outage ramps the torque down (and the return up) as the safety stage does a fault.
+            outage_ramp: TorqueRamp::new(DEFAULT_RAMP_RATE),
+            k: 0,
+            measured: None,
+            started: std::time::Instant::now(),
+        }
+    }
+
+    /// Whether every step of the run is done.
+    pub fn done(&self) -> bool {
+        self.k >= self.steps
+    }
+
+    /// The steps of the run.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Step `k`'s sample for the controller: `(seq = k, t, input)`.
+    pub fn measure(&mut self) -> (u64, f64, LawInput) {
+        let (cfg, road, vp) = (self.cfg, self.road, &self.cfg.vehicle);
+        let x = &self.x;
+        let t = self.k as f64 * cfg.dt_s;
+        let [hint, la_hint, _, near_hint, far_hint] = &mut self.hints;
+        let mut m = measure(road, vp, x, hint, la_hint, self.la_guess);
+        if let Some(ego) = self.ego_lane.as_mut() {
             m.x[3] -= ego.update(x[q::E]).1;
         }
-        la_guess = Some(m.s_look_ahead + dt * x[q::VX]);
+        self.la_guess = Some(m.s_look_ahead + cfg.dt_s * x[q::VX]);
         let v_x = x[q::VX];
         let s = x[q::S];
-        let o_near = cfg.target_offset.at(t + near_t);
-        let o_far = cfg.target_offset.at(t + far_t);
-        let th_near = bearing(road, s + v_x * near_t, o_near, &m, &mut near_hint);
-        let th_far = bearing(road, s + v_x * far_t, o_far, &m, &mut far_hint);
+        let o_near = cfg.target_offset.at(t + self.near_t);
+        let o_far = cfg.target_offset.at(t + self.far_t);
+        let th_near = bearing(road, s + v_x * self.near_t, o_near, &m, near_hint);
+        let th_far = bearing(road, s + v_x * self.far_t, o_far, &m, far_hint);
         let engagement = cfg.engagement.at(t);
-        let t_d = match &driver {
+        let t_d = match &self.driver {
             Driver::Human(h) => h.torque(),
             Driver::Linear(l) => engagement * l.torque(&Vector6::from(m.x), v_x),
         };
@@ -229,25 +298,60 @@ pub fn run(
             // use).
             curvature: road.mean_curvature(s, s + vp.look_ahead_m),
         };
-        let (law, ok) = match controller.step(k, t, &input) {
+        self.measured = Some(Measured {
+            t,
+            s,
+            v_x,
+            m,
+            th_near,
+            th_far,
+            engagement,
+            t_d,
+            ds,
+            input,
+        });
+        (self.k, t, input)
+    }
+
+    /// Apply the controller's answer to the last [`Self::measure`] (an error: an outage, the torque on
+    /// its ramp to 0) and integrate one step; returns the step's sample.
+    ///
+    /// # Panics
+    /// Without a [`Self::measure`] before it.
+    pub fn advance(&mut self, answer: Result<LawOutput, Unavailable>) -> Sample {
+        let Measured {
+            t,
+            s,
+            v_x,
+            m,
+            th_near,
+            th_far,
+            engagement,
+            t_d,
+            ds,
+            input,
+        } = self.measured.take().expect("measure() before advance()");
+        let (cfg, road, vp, dt) = (self.cfg, self.road, &self.cfg.vehicle, self.cfg.dt_s);
+        let (law, ok) = match answer {
             Ok(o) => (o, true),
             Err(e) => {
-                stats.outage_steps += 1;
-                if stats.first_outage.is_none() {
-                    stats.first_outage = Some(format!("t = {t:.3} s: {}", e.0));
+                self.stats.outage_steps += 1;
+                if self.stats.first_outage.is_none() {
+                    self.stats.first_outage = Some(format!("t = {t:.3} s: {}", e.0));
                 }
                 (Default::default(), false)
             }
         };
         if law.fault.is_some() {
-            stats.fault_steps += 1;
+            self.stats.fault_steps += 1;
         }
         let (t_c, client_ramping) = if ok {
-            outage_ramp.follow(law.assist_torque, dt)
+            self.outage_ramp.follow(law.assist_torque, dt)
         } else {
-            let t_c = outage_ramp.fall(dt);
+            let t_c = self.outage_ramp.fall(dt);
             (t_c, t_c != 0.0)
         };
+        let x = self.x;
         let wind = cfg.wind_n.at(t);
         let v_ref = cfg.speed.at(t, s);
         let drag = 0.5
@@ -256,14 +360,14 @@ pub fn run(
             * cfg.plant.frontal_area_m2
             * v_x
             * v_x;
-        let drive = regulator.force(v_ref, v_x, vp.mass_kg, drag, dt);
+        let drive = self.regulator.force(v_ref, v_x, vp.mass_kg, drag, dt);
         let u = PlantInput {
             column_torque: t_c + t_d,
             wind_force: wind,
             drive_force: drive,
         };
-        let (next, f) = plant.rk4_step(&x, &u, road, &mut int_cursor, dt);
-        observe(&Sample {
+        let (next, f) = self.plant.rk4_step(&x, &u, road, &mut self.int_cursor, dt);
+        let sample = Sample {
             t,
             s,
             x: m.px,
@@ -276,10 +380,10 @@ pub fn run(
             r: x[q::R],
             psi_l: m.x[2],
             y_l: m.x[3],
-            y_front: m.x[3] + y_front_arm * m.x[2],
+            y_front: m.x[3] + self.y_front_arm * m.x[2],
             delta: x[q::DELTA],
             delta_dot: x[q::DDELTA],
-            road_curvature: road.curvature(s, &mut k_hint),
+            road_curvature: road.curvature(s, &mut self.hints[2]),
             curvature: input.curvature,
             wind_n: wind,
             driver_state: ds,
@@ -312,9 +416,9 @@ pub fn run(
             force_rear: f.force_rear,
             aligning_torque: f.aligning_torque,
             lateral_accel: f.lateral_accel,
-        });
-        x = next;
-        if let Driver::Human(h) = &mut driver {
+        };
+        self.x = next;
+        if let Driver::Human(h) = &mut self.driver {
             h.update(
                 &Perception {
                     theta_near: th_near,
@@ -324,9 +428,31 @@ pub fn run(
                 engagement,
             );
         }
+        self.k += 1;
+        sample
     }
-    stats.steps = steps;
-    stats.reconnects = controller.reconnects();
-    stats.wall_seconds = t0.elapsed().as_secs_f64();
-    stats
+
+    /// The run's stats, with `reconnects` of the control source.
+    pub fn finish(mut self, reconnects: u64) -> RunStats {
+        self.stats.steps = self.steps;
+        self.stats.reconnects = reconnects;
+        self.stats.wall_seconds = self.started.elapsed().as_secs_f64();
+        self.stats
+    }
+}
+
+/// Run `cfg` on `road` with `controller`, handing every sample to `observe`.
+pub fn run(
+    cfg: &SimConfig,
+    road: &Road,
+    controller: &mut dyn Controller,
+    mut observe: impl FnMut(&Sample),
+) -> RunStats {
+    let mut v = Vehicle::new(cfg, road, controller.describe());
+    while !v.done() {
+        let (k, t, input) = v.measure();
+        let answer = controller.step(k, t, &input);
+        observe(&v.advance(answer));
+    }
+    v.finish(controller.reconnects())
 }

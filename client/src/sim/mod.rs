@@ -11,7 +11,7 @@ pub mod speed;
 pub mod tyre;
 pub mod vehicle;
 
-pub use controller::{Controller, LocalController, NoAssistance};
-pub use engine::{run, DriverKind, RunStats, Sample, SimConfig};
+pub use controller::{Controller, LocalController, NoAssistance, Unavailable};
+pub use engine::{run, DriverKind, RunStats, Sample, SimConfig, Vehicle};
 pub use profile::{Interp, Profile};
 pub use road::{LaneChoice, Road, RoadOptions, Segment};
