@@ -35,9 +35,7 @@ test: deps lint
 	$(MAKE) python-test
 	$(VENV)/bin/kubernetes-validate --strict --quiet deploy/k8s/*.yaml
 	$(PROXY_CONFIG_SYNC)
-	tests/containers/e2e.sh
-	tests/containers/replicas.sh
-	tests/containers/failover.sh
+	tests/containers/all.sh
 
 lint:
 	cargo fmt --all -- --check

@@ -1,5 +1,5 @@
 # shellcheck shell=bash
-# Shared by the containerised tests (e2e.sh, replicas.sh); sourced, not run. Each test sets TAG (its
+# Shared by the containerised tests (e2e.sh, replicas.sh, failover.sh, scaling.sh, all.sh); sourced, not run. Each test sets TAG (its
 # log prefix) before sourcing, then the globals the functions name: PROJECT, COMPOSE_FILES, LABEL_FILTER,
 # IMAGES (every image it builds), BASE_IMAGE, CTX, OUT.
 
@@ -74,10 +74,16 @@ ct_project() {
     [ -x "$bin_dir/$b" ] || fail "$bin_dir/$b is missing: build first (cargo build --workspace --all-targets)"
   done
   PROJECT="dsas-$TAG-$$-$(date +%s)"
-  SERVER_IMAGE="dsas-$TAG-server:$PROJECT"
-  CLIENT_IMAGE="dsas-$TAG-client:$PROJECT"
-  PROXY_IMAGE="dsas-$TAG-proxy:$PROJECT"
-  IMAGES=("$SERVER_IMAGE" "$CLIENT_IMAGE" "$PROXY_IMAGE")
+  if [ -n "${DSAS_CT_SHARED_IMAGES:-}" ]; then
+    # Images built once for several tests (tests/containers/all.sh): used, not built, not removed here.
+    read -r SERVER_IMAGE CLIENT_IMAGE PROXY_IMAGE <<<"$DSAS_CT_SHARED_IMAGES"
+    IMAGES=()
+  else
+    SERVER_IMAGE="dsas-$TAG-server:$PROJECT"
+    CLIENT_IMAGE="dsas-$TAG-client:$PROJECT"
+    PROXY_IMAGE="dsas-$TAG-proxy:$PROJECT"
+    IMAGES=("$SERVER_IMAGE" "$CLIENT_IMAGE" "$PROXY_IMAGE")
+  fi
   OUT=$(mktemp -d "/tmp/dsas-$TAG.XXXXXX")
   CTX=$(mktemp -d "/tmp/dsas-$TAG-context.XXXXXX")
   COMPOSE_FILES=()
@@ -102,6 +108,13 @@ compose() { timeout 120 docker-compose "${COMPOSE_FILES[@]}" --ansi never "$@"; 
 ct_build() {
   local bin_dir=$1 b spec target image user
   shift
+  if [ -n "${DSAS_CT_SHARED_IMAGES:-}" ]; then
+    for image in $DSAS_CT_SHARED_IMAGES; do
+      docker image inspect "$image" >/dev/null 2>&1 || fail "shared image $image is missing"
+    done
+    log "shared images ready ($DSAS_CT_SHARED_IMAGES)"
+    return 0
+  fi
   timeout 300 "$ROOT/deploy/make-base.sh" "$BASE_IMAGE" || fail "deploy/make-base.sh $BASE_IMAGE"
   log "base image $BASE_IMAGE ready"
   mkdir -p "$CTX/deploy/haproxy" "$CTX/bin"
@@ -251,7 +264,7 @@ ct_teardown() {
   [ -z "$left" ] || timeout 30 docker volume rm -f $left >/dev/null 2>&1
   left=$(timeout 30 docker network ls -q --filter "$LABEL_FILTER" 2>/dev/null)
   [ -z "$left" ] || timeout 30 docker network rm $left >/dev/null 2>&1
-  timeout 60 docker rmi "${IMAGES[@]}" >/dev/null 2>&1
+  [ ${#IMAGES[@]} = 0 ] || timeout 60 docker rmi "${IMAGES[@]}" >/dev/null 2>&1
   timeout 60 docker image prune -f --filter "label=org.dsas.build=$PROJECT" >/dev/null 2>&1
   rm -rf "$CTX"
 }
