@@ -155,10 +155,13 @@ def test_a_replica_without_the_gain_set_is_asked_to_synthesize_it(
             assert not out.outage and out.fault_code == dsas.FaultCode.NONE, out
             assert a.resyntheses == 1 and a.outages == 0
             assert [s.id for s in c.list_gain_sets()] == [g.id]
-            # With only an id there is no problem to synthesise: NOT_FOUND stands.
+            # With only an id there is no problem to synthesise: NOT_FOUND stands (also by the keyword of
+            # earlier versions).
             with c.assist(gain_set.id) as a, pytest.raises(dsas.NotFound):
                 a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
             assert a.resyntheses == 0
+            with dsas.Assist(c, gain_set_id=gain_set.id) as a, pytest.raises(dsas.NotFound):
+                a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
     finally:
         other.stop()
 

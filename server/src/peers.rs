@@ -71,11 +71,18 @@ impl Target {
         })
     }
 
-    async fn resolve(&self) -> Vec<SocketAddr> {
-        match tokio::net::lookup_host((self.host.as_str(), self.port)).await {
-            Ok(a) => a.collect(),
-            Err(e) => {
+    /// The addresses the name stands for now, looked up within `within` (a slow resolver must not hold
+    /// a Step resolution longer than a peer's answer may take).
+    async fn resolve(&self, within: Duration) -> Vec<SocketAddr> {
+        let lookup = tokio::net::lookup_host((self.host.as_str(), self.port));
+        match tokio::time::timeout(within, lookup).await {
+            Ok(Ok(a)) => a.collect(),
+            Ok(Err(e)) => {
                 debug!(peer = %self.host, error = %e, "peer does not resolve");
+                Vec::new()
+            }
+            Err(_) => {
+                debug!(peer = %self.host, ?within, "peer name lookup timed out");
                 Vec::new()
             }
         }
@@ -189,21 +196,27 @@ impl Peers {
         }))
     }
 
-    /// Every address of every peer, resolved now, without this replica's own.
+    /// Every address of every peer, resolved now (all names at once, each within the peer timeout),
+    /// without this replica's own.
     async fn addresses(&self) -> Vec<SocketAddr> {
-        let own = match &self.own {
-            Some(t) => t.resolve().await,
-            None => Vec::new(),
-        };
-        let mut out: Vec<SocketAddr> = Vec::new();
-        for t in &self.targets {
-            if self.own.as_ref() == Some(t) {
-                continue;
+        let within = self.timeout;
+        let own = async {
+            match &self.own {
+                Some(t) => t.resolve(within).await,
+                None => Vec::new(),
             }
-            for a in t.resolve().await {
-                if !own.contains(&a) && !out.contains(&a) {
-                    out.push(a);
-                }
+        };
+        let peers = futures::future::join_all(
+            self.targets
+                .iter()
+                .filter(|t| self.own.as_ref() != Some(*t))
+                .map(|t| t.resolve(within)),
+        );
+        let (own, peers) = futures::join!(own, peers);
+        let mut out: Vec<SocketAddr> = Vec::new();
+        for a in peers.into_iter().flatten() {
+            if !own.contains(&a) && !out.contains(&a) {
+                out.push(a);
             }
         }
         out

@@ -226,12 +226,21 @@ class Assist:
     def __init__(
         self,
         client: "Client",
-        gain_set: "GainSet | str",
+        gain_set: "GainSet | str | None" = None,
         step_timeout: float = 1.0,
         connect_timeout: float = 2.0,
         backoff_min: float = 0.1,
         backoff_max: float = 2.0,
+        *,
+        gain_set_id: str | None = None,
     ) -> None:
+        # ``gain_set_id=`` is the keyword of earlier versions (an id only).
+        if gain_set is None:
+            if gain_set_id is None:
+                raise TypeError("Assist needs gain_set (a GainSet or its id)")
+            gain_set = gain_set_id
+        elif gain_set_id is not None:
+            raise TypeError("give gain_set or gain_set_id, not both")
         if not (step_timeout > 0 and connect_timeout > 0 and 0 < backoff_min <= backoff_max):
             raise ValueError("step_timeout and connect_timeout must be > 0, 0 < backoff_min <= backoff_max")
         self._client = client
