@@ -4,6 +4,7 @@
 
 mod cli;
 
+use std::io::Write as _;
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -56,9 +57,19 @@ fn cmd_key(a: KeyArgs) -> Result<(), ClientError> {
         None => Problem::default(),
     };
     dsas_control::validate::validate(&problem)?;
-    println!("{}", dsas_proto::routing_key(&problem).to_hex());
-    println!("{}", synth::gain_set_id(&problem));
-    Ok(())
+    let text = format!(
+        "{}\n{}\n",
+        dsas_proto::routing_key(&problem).to_hex(),
+        synth::gain_set_id(&problem)
+    );
+    // One write; a reader that stops after the key (`| head -1`) is not an error.
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(ClientError::Internal(
+            format!("cannot write to stdout: {e}"),
+        )),
+        _ => Ok(()),
+    }
 }
 
 fn cmd_synth(a: SynthArgs) -> Result<(), ClientError> {

@@ -545,3 +545,31 @@ fn cli_refuses_what_it_cannot_do_with_a_clear_message() {
         .unwrap();
     assert!(String::from_utf8_lossy(&o.stderr).contains("--road"));
 }
+
+/// `dsas key` prints the routing key and the gain-set id, one a line; a reader that closes the pipe
+/// after the key (`| head -1`) is not an error (it panicked on the second line when the reader won the
+/// race: replicas.sh failed once).
+#[test]
+fn dsas_key_prints_key_and_id_and_tolerates_a_closed_pipe() {
+    let o = dsas().arg("key").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let default_id = dsas_proto::gain_set_id(&dsas_control::Problem::default()).to_hex();
+    assert_eq!(lines, [default_id.as_str(), default_id.as_str()]);
+    // Standard output a pipe whose reader is gone before the child starts: every write fails (EPIPE).
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = dsas()
+        .arg("key")
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{:?}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

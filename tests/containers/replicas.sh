@@ -129,7 +129,7 @@ owner() {
 # the real key of the one-tau_1 design synthesised below (`dsas key`: a server checks the header of a
 # call against its request); the probes are rejected before that check.
 echo '{"design": {"tau1Candidates": [0.5]}}' >"$OUT/one-tau.json"
-KEYS=("$("$BIN_DIR/dsas" key --problem "$OUT/one-tau.json" | head -1)")
+KEYS=("$("$BIN_DIR/dsas" key --problem "$OUT/one-tau.json" | sed -n 1p)")
 [[ ${KEYS[0]} =~ ^[0-9a-f]{64}$ ]] || fail "dsas key printed '${KEYS[0]}'"
 for i in $(seq -w 2 12); do KEYS+=("$(printf 'key %s' "$i" | sha256sum | cut -c1-64)"); done
 declare -A HOME_OF=()
