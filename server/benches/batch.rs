@@ -1,7 +1,8 @@
 //! The server's cost per vehicle of StepBatch (issue 13's target: at most 150 ns for the law, the safety
 //! stage and the encoding), beside its baseline, one Step message: `step::evaluate` and the encoding of
 //! its `StepResponse`, per sample, in the same run. Decoding the request and the transport are not in
-//! either figure. `cargo bench -p dsas-server --bench batch`
+//! either figure; the batch is measured with its answer buffers reused and, as the server's stream
+//! does today, with a fresh answer per message. `cargo bench -p dsas-server --bench batch`
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
@@ -78,6 +79,22 @@ fn bench(c: &mut Criterion) {
             buf.clear();
             resp.encode(&mut buf).expect("a Vec grows");
             out = resp.results;
+            black_box(buf.len())
+        })
+    });
+    // What the server's stream does today: a new answer per message (tonic drops each after encoding).
+    g.bench_function("batch_of_1000_fresh_answer", |b| {
+        b.iter(|| {
+            for s in samples.iter_mut() {
+                let r = s.step.as_mut().expect("set");
+                r.seq += 1;
+                r.t += 1e-3;
+            }
+            let mut results = Vec::with_capacity(n);
+            batch.answer(black_box(&samples), &mut results);
+            let resp = pb::StepBatchResponse { results };
+            buf.clear();
+            resp.encode(&mut buf).expect("a Vec grows");
             black_box(buf.len())
         })
     });

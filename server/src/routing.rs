@@ -4,7 +4,7 @@
 use dsas_control::Problem;
 use dsas_gain_store::GainSetId;
 use dsas_proto::{routing_key, v1 as pb, PEER_FETCH_HEADER, ROUTING_KEY_HEADER};
-use tonic::metadata::{MetadataMap, MetadataValue};
+use tonic::metadata::{Ascii, MetadataMap, MetadataValue};
 
 use crate::error::ServiceError;
 
@@ -45,16 +45,18 @@ pub fn check(key: Option<GainSetId>, problem: &Problem, id: GainSetId) -> Result
     ))
 }
 
-/// `response` with the routing key of the gain set `g` it carries in its `dsas-routing-key` header (Synthesize
-/// and GetGainSet), so that a client that does not derive keys itself (the Python package) can send it on
-/// the gain set's later calls. Nothing is added when `g` carries no decodable problem.
-pub fn with_key_of<T>(mut response: tonic::Response<T>, g: &pb::GainSet) -> tonic::Response<T> {
-    let key = g
-        .problem
-        .as_ref()
-        .and_then(|p| Problem::try_from(p).ok())
-        .map(|p| routing_key(&p));
-    if let Some(v) = key.and_then(|k| MetadataValue::try_from(k.to_hex()).ok()) {
+/// The `dsas-routing-key` header value of gain set `g` (None when it carries no decodable problem), for
+/// the responses of Synthesize and GetGainSet ([`with_key`]), so that a client that does not derive keys
+/// itself (the Python package) can send it on the gain set's later calls.
+pub fn key_header(g: &pb::GainSet) -> Option<MetadataValue<Ascii>> {
+    let p = Problem::try_from(g.problem.as_ref()?).ok()?;
+    MetadataValue::try_from(routing_key(&p).to_hex()).ok()
+}
+
+/// `msg` as a response, with the routing-key header `key` when there is one.
+pub fn with_key<T>(msg: T, key: Option<MetadataValue<Ascii>>) -> tonic::Response<T> {
+    let mut response = tonic::Response::new(msg);
+    if let Some(v) = key {
         response.metadata_mut().insert(ROUTING_KEY_HEADER, v);
     }
     response
@@ -96,11 +98,11 @@ mod tests {
             problem: Some((&p).into()),
             ..Default::default()
         };
-        let r = with_key_of(tonic::Response::new(()), &g);
+        let r = with_key((), key_header(&g));
         let sent = key_of(r.metadata()).unwrap();
         assert_eq!(sent, Some(routing_key(&p)));
         assert_ne!(sent, Some(dsas_proto::gain_set_id(&p)));
-        let r = with_key_of(tonic::Response::new(()), &pb::GainSet::default());
+        let r = with_key((), key_header(&pb::GainSet::default()));
         assert!(r.metadata().get(ROUTING_KEY_HEADER).is_none());
     }
 

@@ -94,11 +94,12 @@ impl SharedControl for SharedControlService {
             Err(e) => info!(code = ?e.code(), error = %e, "synthesize failed"),
         }
         let (g, cached) = r?;
-        let response = Response::new(pb::SynthesizeResponse {
-            gain_set: Some(Arc::unwrap_or_clone(g.clone())),
+        let key = routing::key_header(&g);
+        let msg = pb::SynthesizeResponse {
+            gain_set: Some(Arc::unwrap_or_clone(g)),
             cached,
-        });
-        Ok(routing::with_key_of(response, &g))
+        };
+        Ok(routing::with_key(msg, key))
     }
 
     async fn get_gain_set(
@@ -109,8 +110,8 @@ impl SharedControl for SharedControlService {
         let key = routing::key_of(request.metadata())?;
         let from_peer = routing::is_peer_fetch(request.metadata());
         let g = self.core.get(id, key, from_peer).await?;
-        let response = Response::new(Arc::unwrap_or_clone(g.clone()));
-        Ok(routing::with_key_of(response, &g))
+        let key = routing::key_header(&g);
+        Ok(routing::with_key(Arc::unwrap_or_clone(g), key))
     }
 
     async fn list_gain_sets(
