@@ -80,12 +80,9 @@ impl RemoteArgs {
     }
 }
 
-/// Scenario overrides shared by run, fleet and demo.
+/// How an OpenDRIVE road file is read (run, fleet, demo and campaign).
 #[derive(Args, Debug, Clone)]
-pub(crate) struct ScenarioArgs {
-    /// Road file for lane-keeping (.csv with s,x,y,curvature,heading or s,curvature; or .xodr).
-    #[arg(long, value_name = "FILE")]
-    pub(crate) road: Option<PathBuf>,
+pub(crate) struct RoadArgs {
     /// OpenDRIVE roads: the line driven. `right` (default): the centre of the first lane on the right
     /// whose type is driving; a lane id (-1, -2, 1, ...): the centre of that lane; `reference`: the
     /// reference line (the plan view, no lanes).
@@ -100,6 +97,25 @@ pub(crate) struct ScenarioArgs {
     /// followed).
     #[arg(long, value_name = "ID")]
     pub(crate) road_id: Option<String>,
+}
+
+impl RoadArgs {
+    pub(crate) fn options(&self) -> RoadOptions {
+        RoadOptions {
+            lane: self.lane,
+            road_id: self.road_id.clone(),
+        }
+    }
+}
+
+/// Scenario overrides shared by run, fleet and demo.
+#[derive(Args, Debug, Clone)]
+pub(crate) struct ScenarioArgs {
+    /// Road file for lane-keeping (.csv with s,x,y,curvature,heading or s,curvature; or .xodr).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) road: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) road_args: RoadArgs,
     /// Integration step, s (default 0.001).
     #[arg(long)]
     pub(crate) dt: Option<f64>,
@@ -138,10 +154,7 @@ impl ScenarioArgs {
         }
         Ok(Options {
             road_file: self.road.clone(),
-            road_options: RoadOptions {
-                lane: self.lane,
-                road_id: self.road_id.clone(),
-            },
+            road_options: self.road_args.options(),
             dt_s: self.dt,
             duration_s: self.duration,
             wind_n: self.wind,
@@ -165,6 +178,10 @@ pub(crate) enum Command {
     Run(RunArgs),
     /// N simulators at once against a server: aggregate steps/s, step latency, errors, syntheses.
     Fleet(FleetArgs),
+    /// A validation campaign: M runs drawn from a seed over a declared space, in process or through a
+    /// server (StepBatch); summary.json, runs.csv, plots, and the certificate checked empirically (exit
+    /// code 3 if a run inside the certified envelope leaves E(P)).
+    Campaign(CampaignArgs),
     /// The main job: dsas-server in-process (embedded store), the paper's three tests through its Step
     /// stream, plots and summaries in --out.
     #[cfg(feature = "demo")]
@@ -249,6 +266,56 @@ pub(crate) struct FleetArgs {
     /// message a step for all of them (no per-client files).
     #[arg(long)]
     pub(crate) batch: bool,
+}
+
+#[derive(Args, Debug)]
+pub(crate) struct CampaignArgs {
+    #[command(flatten)]
+    pub(crate) source: Source,
+    #[command(flatten)]
+    pub(crate) remote: RemoteArgs,
+    /// Runs to draw.
+    #[arg(long, default_value_t = 1000)]
+    pub(crate) runs: u64,
+    /// The campaign's seed: run i of seed S is the same run whatever --runs is.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// The declared space as JSON (camelCase keys of `Space`; missing keys take their defaults).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) space: Option<PathBuf>,
+    /// Road files (.xodr, .csv) for a share of the runs (the space's roadShare).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) roads: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) road_args: RoadArgs,
+    /// JSON of the Problem whose gain set every run uses (default: the paper's; with --roads, the
+    /// lane-keeping scenario's, which covers curves).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) problem: Option<PathBuf>,
+    /// Override the space's run length, s.
+    #[arg(long)]
+    pub(crate) duration: Option<f64>,
+    /// With --server: runs per StepBatch stream (in lockstep).
+    #[arg(long, default_value_t = 1000)]
+    pub(crate) batch_size: usize,
+    /// Run only run N of the campaign, with its whole trace, summary and plots (a replay).
+    #[arg(long, value_name = "N")]
+    pub(crate) replay: Option<u64>,
+    /// Output directory.
+    #[arg(long, default_value = "dsas-campaign")]
+    pub(crate) out: PathBuf,
+    /// Local gain-set cache directory (default OUT/gain-sets; not used with --server).
+    #[arg(long, value_name = "DIR", env = "DSAS_CACHE")]
+    pub(crate) cache: Option<PathBuf>,
+    /// Skip the plots.
+    #[arg(long)]
+    pub(crate) no_plots: bool,
+    /// No progress bar or human report.
+    #[arg(long, short)]
+    pub(crate) quiet: bool,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    pub(crate) json: bool,
 }
 
 #[cfg(feature = "demo")]

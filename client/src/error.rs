@@ -12,6 +12,8 @@ pub const EXIT_INFEASIBLE: u8 = 2;
 /// Exit code of a command line or option value the command refuses (`EX_USAGE`); clap's own parse
 /// errors exit with it too.
 pub const EXIT_USAGE: u8 = 64;
+/// `dsas campaign`: a run inside the certified envelope left E(P) (the reports are written first).
+pub const EXIT_CERTIFICATE_VIOLATED: u8 = 3;
 
 /// Everything a `dsas` command can fail with.
 #[derive(Debug, thiserror::Error)]
@@ -94,6 +96,9 @@ pub enum ClientError {
         /// All clients.
         total: usize,
     },
+    /// `dsas campaign`: runs inside the certified envelope left E(P), each named with its replay command.
+    #[error("{0}")]
+    CertificateViolated(String),
     /// A local resource failed: a runtime, a thread, the in-process server.
     #[error("{0}")]
     Internal(String),
@@ -108,12 +113,13 @@ pub enum ClientError {
 }
 
 impl ClientError {
-    /// The exit code of `dsas` for this error: [`EXIT_INFEASIBLE`], [`EXIT_USAGE`] or
-    /// [`EXIT_FAILURE`].
+    /// The exit code of `dsas` for this error: [`EXIT_INFEASIBLE`], [`EXIT_USAGE`],
+    /// [`EXIT_CERTIFICATE_VIOLATED`] or [`EXIT_FAILURE`].
     pub fn exit_code(&self) -> u8 {
         match self {
             ClientError::Infeasible { .. } => EXIT_INFEASIBLE,
             ClientError::Usage(_) => EXIT_USAGE,
+            ClientError::CertificateViolated(_) => EXIT_CERTIFICATE_VIOLATED,
             ClientError::Context { source, .. } => source.exit_code(),
             _ => EXIT_FAILURE,
         }

@@ -266,10 +266,7 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
     let mut max_abs = vec![crate::report::summary::MaxAbs::default(); n];
     let steps = vehicles[0].steps();
     let dt = base.config.dt_s;
-    let cfg = remote.config().clone();
-    let mut stream: Option<crate::remote::BatchStream> = None;
-    let (mut opened, mut delay, mut next_attempt) = (0u64, std::time::Duration::ZERO, None);
-    let mut rtts: Vec<u32> = Vec::with_capacity(steps as usize);
+    let mut session = crate::remote::BatchSession::new(remote, ids.clone());
     let start = Instant::now();
     for k in 0..steps {
         if let Some(f) = o.realtime {
@@ -296,58 +293,7 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
                 }
             })
             .collect();
-        let sent = Instant::now();
-        let answer = match stream.as_mut() {
-            Some(s) => remote.exchange_batch(
-                s,
-                dsas_proto::v1::StepBatchRequest {
-                    gain_set_ids: Vec::new(),
-                    samples,
-                },
-            ),
-            None if next_attempt.is_some_and(|at| sent < at) => Err(ClientError::Protocol(
-                "disconnected, waiting to reconnect".into(),
-            )),
-            None => remote
-                .open_batch(dsas_proto::v1::StepBatchRequest {
-                    gain_set_ids: ids.clone(),
-                    samples,
-                })
-                .map(|(s, r)| {
-                    stream = Some(s);
-                    opened += 1;
-                    delay = std::time::Duration::ZERO;
-                    next_attempt = None;
-                    r
-                }),
-        };
-        let answers: Vec<Result<dsas_control::LawOutput, crate::sim::Unavailable>> =
-            match answer.and_then(|r| check_batch(r, n, k)) {
-                Ok(r) => {
-                    rtts.push(sent.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32);
-                    r.results
-                        .iter()
-                        .map(|v| {
-                            let step = v.step.as_ref().expect("checked");
-                            dsas_control::LawOutput::try_from(step)
-                                .map_err(|e| crate::sim::Unavailable(e.to_string()))
-                        })
-                        .collect()
-                }
-                Err(e) => {
-                    let why = format!("{}: {e}", cfg.url);
-                    if stream.take().is_some() || next_attempt.is_none_or(|at| sent >= at) {
-                        remote.disconnect();
-                        delay = if delay.is_zero() {
-                            cfg.backoff_min
-                        } else {
-                            (delay * 2).min(cfg.backoff_max)
-                        };
-                        next_attempt = Some(Instant::now() + delay);
-                    }
-                    vec![Err(crate::sim::Unavailable(why)); n]
-                }
-            };
+        let answers = session.exchange(samples);
         vehicles
             .par_iter_mut()
             .zip(answers.into_par_iter())
@@ -355,7 +301,7 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
             .for_each(|((v, a), m)| m.add(&v.advance(a)));
     }
     let ended = Instant::now();
-    let reconnects = opened.saturating_sub(1);
+    let reconnects = session.reconnects();
     let per_client: Vec<ClientReport> = vehicles
         .into_iter()
         .zip(max_abs)
@@ -380,7 +326,7 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
         .collect();
     let step_phase = (ended - synth_end).as_secs_f64();
     let steps_total = steps * n as u64;
-    let round_trip = Latency::of(rtts);
+    let round_trip = Latency::of(session.take_round_trips());
     let server_syntheses_total = server_syntheses(o)?;
     let mut distinct = ids.clone();
     distinct.sort_unstable();
@@ -410,31 +356,6 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
         batch_round_trip: Some(round_trip),
         per_client,
     })
-}
-
-/// A batch answer must have one result per vehicle, in order, for step `k`.
-fn check_batch(
-    r: dsas_proto::v1::StepBatchResponse,
-    n: usize,
-    k: u64,
-) -> Result<dsas_proto::v1::StepBatchResponse, ClientError> {
-    if r.results.len() != n {
-        return Err(ClientError::Protocol(format!(
-            "{} results for {n} vehicles",
-            r.results.len()
-        )));
-    }
-    for (i, v) in r.results.iter().enumerate() {
-        match &v.step {
-            Some(s) if v.vehicle as usize == i && s.seq == k => {}
-            _ => {
-                return Err(ClientError::Protocol(format!(
-                    "result {i} is not vehicle {i}'s answer to step {k}"
-                )))
-            }
-        }
-    }
-    Ok(r)
 }
 
 fn client(

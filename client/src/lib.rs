@@ -6,6 +6,7 @@
 
 #[cfg(feature = "demo")]
 pub mod bench;
+pub mod campaign;
 pub mod connect;
 #[cfg(feature = "demo")]
 pub mod demo;

@@ -19,7 +19,7 @@ use dsas_client::{fleet, synth, ClientError};
 use dsas_control::params::VehicleParams;
 use dsas_control::Problem;
 
-use crate::cli::{kinds_of, Cli, Command, FleetArgs, KeyArgs, RunArgs, SynthArgs};
+use crate::cli::{kinds_of, CampaignArgs, Cli, Command, FleetArgs, KeyArgs, RunArgs, SynthArgs};
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -36,6 +36,7 @@ fn main() -> ExitCode {
         Command::Key(a) => cmd_key(a),
         Command::Run(a) => cmd_run(a),
         Command::Fleet(a) => cmd_fleet(a),
+        Command::Campaign(a) => cmd_campaign(a),
         #[cfg(feature = "demo")]
         Command::Demo(a) => cmd_demo(a),
         #[cfg(feature = "demo")]
@@ -48,6 +49,66 @@ fn main() -> ExitCode {
             ExitCode::from(e.exit_code())
         }
     }
+}
+
+/// `dsas campaign`: the campaign (or one run of it, `--replay`) and its report.
+fn cmd_campaign(a: CampaignArgs) -> Result<(), ClientError> {
+    use dsas_client::campaign::{self, CampaignOptions, CampaignSource, Space};
+    let mut space: Space = match &a.space {
+        Some(p) => synth::read_json(p, "campaign space")?,
+        None => Space::default(),
+    };
+    if let Some(d) = a.duration {
+        space.duration_s = d;
+    }
+    let source = match &a.source.server {
+        Some(url) => CampaignSource::Server {
+            remote: a.remote.config(url)?,
+            batch_size: a.batch_size.max(1),
+        },
+        None => CampaignSource::Local {
+            cache: a.cache.clone().unwrap_or_else(|| a.out.join("gain-sets")),
+        },
+    };
+    let o = CampaignOptions {
+        runs: a.runs,
+        seed: a.seed,
+        space,
+        roads_dir: a.roads.clone(),
+        road_options: a.road_args.options(),
+        problem: a
+            .problem
+            .as_ref()
+            .map(|p| synth::read_json(p, "problem"))
+            .transpose()?,
+        source,
+        out: a.out.clone(),
+        plots: !a.no_plots,
+        quiet: a.quiet || a.json,
+    };
+    if let Some(run) = a.replay {
+        let r = campaign::replay(&o, run)?;
+        if a.json {
+            let text = serde_json::to_string_pretty(&r.summary)
+                .map_err(|e| ClientError::Internal(format!("summary as JSON: {e}")))?;
+            println!("{text}");
+        } else if !a.quiet {
+            print!(
+                "{}",
+                dsas_client::run::describe(&r.summary, Some(&o.out.join(&r.summary.scenario)))
+            );
+        }
+        return Ok(());
+    }
+    let s = campaign::run_campaign(&o)?;
+    if a.json {
+        let text = serde_json::to_string_pretty(&s)
+            .map_err(|e| ClientError::Internal(format!("summary as JSON: {e}")))?;
+        println!("{text}");
+    } else if !a.quiet {
+        print!("{}", campaign::describe(&s));
+    }
+    campaign::violations(&s)
 }
 
 /// `dsas key`: the routing key on the first line, the gain-set id on the second.

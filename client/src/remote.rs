@@ -317,6 +317,137 @@ impl Remote {
     }
 }
 
+/// A lockstep `StepBatch` session over one [`Remote`]: the gain sets declared once per stream, one
+/// message a step for the vehicles listed in it, their answers checked and converted. A lost stream (or a
+/// late or malformed answer) is an outage for every vehicle of that message; the stream is opened again
+/// after the reconnection backoff (wall clock), declaring the gain sets again (the server's stages start
+/// afresh; the simulator ramps each torque as after any outage).
+#[derive(Debug)]
+pub struct BatchSession {
+    remote: Remote,
+    ids: Vec<String>,
+    stream: Option<BatchStream>,
+    opened: u64,
+    delay: Duration,
+    next_attempt: Option<Instant>,
+    round_trips: Vec<u32>,
+}
+
+impl BatchSession {
+    /// A session declaring `ids` (vehicle samples name them by index); no stream is opened yet.
+    pub fn new(remote: Remote, ids: Vec<String>) -> Self {
+        BatchSession {
+            remote,
+            ids,
+            stream: None,
+            opened: 0,
+            delay: Duration::ZERO,
+            next_attempt: None,
+            round_trips: Vec::new(),
+        }
+    }
+
+    /// Send `samples` as one message and wait for its answer: one result per sample, in order, each
+    /// the answer to that sample's vehicle and `seq`, or [`Unavailable`] for all of them.
+    pub fn exchange(
+        &mut self,
+        samples: Vec<pb::VehicleSample>,
+    ) -> Vec<Result<LawOutput, Unavailable>> {
+        let expected: Vec<(u32, u64)> = samples
+            .iter()
+            .map(|v| (v.vehicle, v.step.as_ref().map_or(0, |s| s.seq)))
+            .collect();
+        let sent = Instant::now();
+        let answer = match self.stream.as_mut() {
+            Some(s) => self.remote.exchange_batch(
+                s,
+                pb::StepBatchRequest {
+                    gain_set_ids: Vec::new(),
+                    samples,
+                },
+            ),
+            None if self.next_attempt.is_some_and(|at| sent < at) => Err(ClientError::Protocol(
+                "disconnected, waiting to reconnect".into(),
+            )),
+            None => self
+                .remote
+                .open_batch(pb::StepBatchRequest {
+                    gain_set_ids: self.ids.clone(),
+                    samples,
+                })
+                .map(|(s, r)| {
+                    self.stream = Some(s);
+                    self.opened += 1;
+                    self.delay = Duration::ZERO;
+                    self.next_attempt = None;
+                    r
+                }),
+        };
+        match answer.and_then(|r| check_batch(r, &expected)) {
+            Ok(r) => {
+                self.round_trips
+                    .push(sent.elapsed().as_nanos().min(u128::from(u32::MAX)) as u32);
+                r.results
+                    .iter()
+                    .map(|v| {
+                        let step = v.step.as_ref().expect("checked");
+                        LawOutput::try_from(step).map_err(|e| Unavailable(e.to_string()))
+                    })
+                    .collect()
+            }
+            Err(e) => {
+                let why = format!("{}: {e}", self.remote.url());
+                if self.stream.take().is_some() || self.next_attempt.is_none_or(|at| sent >= at) {
+                    self.remote.disconnect();
+                    let cfg = self.remote.config();
+                    self.delay = if self.delay.is_zero() {
+                        cfg.backoff_min
+                    } else {
+                        (self.delay * 2).min(cfg.backoff_max)
+                    };
+                    self.next_attempt = Some(Instant::now() + self.delay);
+                }
+                vec![Err(Unavailable(why)); expected.len()]
+            }
+        }
+    }
+
+    /// Times a stream was opened again after the first.
+    pub fn reconnects(&self) -> u64 {
+        self.opened.saturating_sub(1)
+    }
+
+    /// The round trips of the answered messages, ns.
+    pub fn take_round_trips(&mut self) -> Vec<u32> {
+        std::mem::take(&mut self.round_trips)
+    }
+}
+
+/// A batch answer must have one result per sample, in order: the answer to that vehicle's `seq`.
+fn check_batch(
+    r: pb::StepBatchResponse,
+    expected: &[(u32, u64)],
+) -> Result<pb::StepBatchResponse, ClientError> {
+    if r.results.len() != expected.len() {
+        return Err(ClientError::Protocol(format!(
+            "{} results for {} vehicles",
+            r.results.len(),
+            expected.len()
+        )));
+    }
+    for (v, &(vehicle, seq)) in r.results.iter().zip(expected) {
+        match &v.step {
+            Some(s) if v.vehicle == vehicle && s.seq == seq => {}
+            _ => {
+                return Err(ClientError::Protocol(format!(
+                    "a result is not vehicle {vehicle}'s answer to step {seq}"
+                )))
+            }
+        }
+    }
+    Ok(r)
+}
+
 #[derive(Debug)]
 struct StepStream {
     tx: mpsc::Sender<pb::StepRequest>,

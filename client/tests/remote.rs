@@ -201,6 +201,49 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
     assert_eq!(server.metric("dsas_step_batch_streams_total"), 1.0);
     assert_eq!(server.metric("dsas_syntheses_total"), 1.0);
 
+    // 2c. A campaign through the server (StepBatch, 4 runs a stream) equals the same campaign in
+    // process, row for row and bit for bit.
+    let cache = tmp.path().join("cache");
+    dsas_client::synth::store(
+        &cache,
+        &dsas_client::synth::load_gain_set(&g_path).expect("the server's gain set"),
+    )
+    .expect("seed the local cache");
+    let campaign = |source: &[&str], out: &Path| {
+        let mut a = vec!["campaign"];
+        a.extend(source);
+        a.extend([
+            "--runs",
+            "10",
+            "--seed",
+            "3",
+            "--duration",
+            "2",
+            "--batch-size",
+            "4",
+            "--no-plots",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        dsas(&a);
+        std::fs::read_to_string(out.join("runs.csv")).expect("runs.csv")
+    };
+    let remote_rows = campaign(&["--server", &url], &tmp.path().join("campaign-remote"));
+    let local_rows = campaign(
+        &["--local", "--cache", cache.to_str().unwrap()],
+        &tmp.path().join("campaign-local"),
+    );
+    assert_eq!(remote_rows.lines().count(), 11, "{remote_rows}");
+    assert_eq!(remote_rows, local_rows);
+    let s = json(&tmp.path().join("campaign-remote/summary.json"));
+    assert_eq!(s["source"], url.as_str());
+    assert_eq!(s["steps_total"], 20_000);
+    assert_eq!(s["envelope"]["certificate_holds"], true, "{s}");
+    // Three streams (4 + 4 + 2 runs), no new synthesis.
+    assert_eq!(server.metric("dsas_step_batch_streams_total"), 4.0);
+    assert_eq!(server.metric("dsas_syntheses_total"), 1.0);
+
     // 3. Kill the server mid-run; restart it on the same port and store.
     let kill_dir = tmp.path().join("kill");
     let mut child = Command::new(DSAS)

@@ -573,3 +573,137 @@ fn dsas_key_prints_key_and_id_and_tolerates_a_closed_pipe() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Campaign options for the tests: `runs` runs of `duration` s in process, the gain set from a cache
+/// seeded with `g`.
+fn campaign_options(
+    dir: &Path,
+    g: &GainSet,
+    runs: u64,
+    space: dsas_client::campaign::Space,
+) -> dsas_client::campaign::CampaignOptions {
+    let cache = dir.join("cache");
+    synth::store(&cache, g).expect("seed the cache");
+    dsas_client::campaign::CampaignOptions {
+        runs,
+        seed: 11,
+        space,
+        roads_dir: None,
+        road_options: RoadOptions::default(),
+        problem: None,
+        source: dsas_client::campaign::CampaignSource::Local { cache },
+        out: dir.join("a"),
+        plots: false,
+        quiet: true,
+    }
+}
+
+#[test]
+fn a_campaign_is_deterministic_replayable_and_keeps_the_certificate_inside_its_envelope() {
+    use dsas_client::campaign::{self, Space};
+    let dir = tempfile::tempdir().unwrap();
+    let space = Space {
+        duration_s: 4.0,
+        wind_onset_s: [0.5, 1.0],
+        wind_length_s: [1.0, 3.0],
+        ..Space::default()
+    };
+    let mut o = campaign_options(dir.path(), default_gain_set(), 24, space);
+    o.plots = true;
+    let s = campaign::run_campaign(&o).unwrap();
+    assert_eq!(s.runs, 24);
+    assert_eq!(s.steps_total, 24 * 4000);
+    for f in [
+        "runs.csv",
+        "summary.json",
+        "max-y_l-vs-bound.png",
+        "time-outside-E(P).svg",
+    ] {
+        assert!(dir.path().join("a").join(f).is_file(), "{f}");
+    }
+    // The certificate inside the envelope: some runs are in it, none left E(P), and |y_l| stayed under
+    // sqrt(gamma); some of the others (wind up to 16 times the bound) did leave it.
+    let e = &s.envelope;
+    assert!(e.runs >= 3, "{e:?}");
+    assert!(e.certificate_holds && e.violations.is_empty(), "{e:?}");
+    assert!(
+        e.max_lyapunov <= 1.0 && e.max_abs_y_l <= e.output_bound_m,
+        "{e:?}"
+    );
+    assert!(s.left_invariant_set_runs > 0, "{s:?}");
+    assert!(campaign::violations(&s).is_ok());
+    let rows = std::fs::read_to_string(dir.path().join("a/runs.csv")).unwrap();
+    assert_eq!(rows.lines().count(), 25);
+
+    // Run i does not depend on --runs: a longer campaign of the same seed starts with the same rows.
+    o.runs = 30;
+    o.plots = false;
+    o.out = dir.path().join("b");
+    campaign::run_campaign(&o).unwrap();
+    let more = std::fs::read_to_string(dir.path().join("b/runs.csv")).unwrap();
+    assert_eq!(more.lines().count(), 31);
+    assert!(more.starts_with(&rows));
+
+    // A replay of a run (one in the envelope, one that left E(P)) gives the campaign's figures, now
+    // with the whole trace.
+    let mut r = csv::Reader::from_reader(rows.as_bytes());
+    let header = r.headers().unwrap().clone();
+    let col = |n: &str| header.iter().position(|c| c == n).expect(n);
+    let recs: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+    let pick = |f: &dyn Fn(&csv::StringRecord) -> bool| recs.iter().find(|x| f(x)).expect("a run");
+    let inside = pick(&|x| &x[col("in_envelope")] == "true");
+    let left = pick(&|x| &x[col("left_invariant_set")] == "true");
+    for rec in [inside, left] {
+        let run: u64 = rec[col("run")].parse().unwrap();
+        o.out = dir.path().join(format!("replay-{run}"));
+        let res = campaign::replay(&o, run).unwrap();
+        assert_eq!(res.trace.len(), 4000);
+        let y_l: f64 = rec[col("max_abs_y_l")].parse().unwrap();
+        assert_eq!(res.summary.max_abs.y_l, y_l, "run {run}");
+        assert_eq!(
+            res.summary.left_invariant_set.to_string(),
+            &rec[col("left_invariant_set")]
+        );
+        assert!(o.out.join(format!("run-{run:06}/trace.csv")).is_file());
+    }
+}
+
+#[test]
+fn a_campaign_drives_road_files_with_the_curve_design() {
+    use dsas_client::campaign::{self, Space};
+    let dir = tempfile::tempdir().unwrap();
+    let roads = dir.path().join("roads");
+    std::fs::create_dir_all(&roads).unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/roads/circle_r300.xodr"),
+        roads.join("circle_r300.xodr"),
+    )
+    .unwrap();
+    let space = Space {
+        duration_s: 3.0,
+        road_share: 1.0,
+        ..Space::default()
+    };
+    let mut o = campaign_options(dir.path(), curve_gain_set(), 4, space);
+    o.roads_dir = Some(roads.clone());
+    let s = campaign::run_campaign(&o).unwrap();
+    assert_eq!(
+        s.gain_set_id,
+        curve_gain_set().id,
+        "the lane-keeping problem"
+    );
+    assert_eq!(s.roads.len(), 1);
+    assert_eq!(s.envelope.runs, 0, "a curved road is outside the envelope");
+    let rows = std::fs::read_to_string(dir.path().join("a/runs.csv")).unwrap();
+    assert_eq!(rows.lines().count(), 5);
+    assert!(
+        rows.lines().skip(1).all(|l| !l.contains("straight")),
+        "{rows}"
+    );
+    // An empty road directory is refused by name.
+    let empty = dir.path().join("none");
+    std::fs::create_dir_all(&empty).unwrap();
+    o.roads_dir = Some(empty);
+    let e = campaign::run_campaign(&o).unwrap_err().to_string();
+    assert!(e.contains("--roads") && e.contains("no .xodr"), "{e}");
+}

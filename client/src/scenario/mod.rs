@@ -136,7 +136,7 @@ pub fn scenario_problem(kind: ScenarioKind) -> Problem {
     p
 }
 
-fn straight(length: f64) -> Result<Road, ClientError> {
+pub(crate) fn straight(length: f64) -> Result<Road, ClientError> {
     Road::from_segments(
         "straight",
         (0.0, 0.0, 0.0),
@@ -145,7 +145,7 @@ fn straight(length: f64) -> Result<Road, ClientError> {
     )
 }
 
-fn base_config(duration: f64, speed: f64, driver: DriverKind) -> SimConfig {
+pub(crate) fn base_config(duration: f64, speed: f64, driver: DriverKind) -> SimConfig {
     SimConfig {
         dt_s: DEFAULT_DT_S,
         duration_s: duration,

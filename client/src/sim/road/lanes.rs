@@ -80,6 +80,17 @@ pub enum LaneChoice {
     Id(i32),
 }
 
+/// The command-line form [`LaneChoice::from_str`](std::str::FromStr) reads back.
+impl std::fmt::Display for LaneChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::FirstRightDriving => f.write_str("right"),
+            Self::Reference => f.write_str("reference"),
+            Self::Id(id) => write!(f, "{id}"),
+        }
+    }
+}
+
 impl std::str::FromStr for LaneChoice {
     type Err = String;
 
@@ -254,6 +265,18 @@ fn inner_ids(id: i32) -> impl Iterator<Item = i32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lane_choice_prints_as_it_is_read() {
+        for c in [
+            LaneChoice::FirstRightDriving,
+            LaneChoice::Reference,
+            LaneChoice::Id(-2),
+            LaneChoice::Id(1),
+        ] {
+            assert_eq!(c.to_string().parse::<LaneChoice>(), Ok(c));
+        }
+    }
 
     fn lane(id: i32, kind: &str, w: f64) -> LaneSpec {
         LaneSpec {
