@@ -150,7 +150,9 @@ def test_a_replica_without_the_gain_set_is_asked_to_synthesize_it(
     other = Server(tmp_path / "store")
     try:
         with dsas.Client(other.url) as c:
-            with c.assist(g, connect_timeout=5.0) as a:
+            # The re-Synthesize waits at most connect + step timeout: room for a synthesis on a busy
+            # machine (it took 6 s once while another build ran; 5 s was too tight).
+            with c.assist(g, connect_timeout=60.0) as a:
                 out = a.step(X, v_x=15.0, driver_torque=0.0, driver_state=1.0)
             assert not out.outage and out.fault_code == dsas.FaultCode.NONE, out
             assert a.resyntheses == 1 and a.outages == 0
