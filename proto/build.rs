@@ -22,6 +22,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     tonic_prost_build::configure()
         .build_client(true)
         .build_server(true)
+        // prost's codec, with StepBatch's answer buffers handed back after encoding (src/codec.rs).
+        .codec_path("crate::codec::RecyclingCodec")
         .file_descriptor_set_path(out_dir.join("dsas_v1_descriptor.bin"))
         .compile_with_config(
             config,

@@ -10,6 +10,8 @@
 //!   `GainSet.id`, the client's cache name).
 //! - [`routing_key`] and [`ROUTING_KEY_HEADER`]: the key a caller sends so that a proxy routes every call
 //!   of a gain set to one replica; [`PEER_FETCH_HEADER`]: a replica asking a peer.
+//! - [`codec`]: the service's codec, prost's with the `StepBatch` answers' buffers handed back for
+//!   reuse after encoding.
 //! - [`metrics`]: reading the server's Prometheus endpoint (`/metrics`), its other interface.
 //! - [`bench::v1`]: the benchmark's echo service `dsas.bench.v1.StepEcho` (client and server).
 //! - [`FILE_DESCRIPTOR_SET`]: the encoded `google.protobuf.FileDescriptorSet` of `dsas/v1/*.proto`,
@@ -31,6 +33,7 @@
 //! | `&LawOutput` | `v1::StepResponse` | [`v1::StepResponse::from_law`] |
 //! | `&v1::StepResponse` | `LawOutput` | `TryFrom` ([`StepDecodeError`]) |
 
+pub mod codec;
 mod gain_set;
 pub mod metrics;
 mod problem;

@@ -1,13 +1,15 @@
 //! The server's cost per vehicle of StepBatch (issue 13's target: at most 150 ns for the law, the safety
 //! stage and the encoding), beside its baseline, one Step message: `step::evaluate` and the encoding of
 //! its `StepResponse`, per sample, in the same run. Decoding the request and the transport are not in
-//! either figure; the batch is measured with its answer buffers reused and, as the server's stream
-//! does today, with a fresh answer per message. `cargo bench -p dsas-server --bench batch`
+//! either figure; the batch is measured as the server's stream answers it (the answer written over a
+//! vector the encoder handed back, `dsas_proto::codec`) and, as before that codec, with a fresh answer
+//! per message. `cargo bench -p dsas-server --bench batch`
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use dsas_control::safety::DEFAULT_RAMP_RATE;
 use dsas_control::{synthesize, PdcLaw, Problem, SafetyStage};
+use dsas_proto::codec::{batch_results, Recycle};
 use dsas_proto::v1 as pb;
 use dsas_server::batch::Batch;
 use dsas_server::step::evaluate;
@@ -63,8 +65,8 @@ fn bench(c: &mut Criterion) {
             step: Some(request(1, k)),
         })
         .collect();
-    let mut out = Vec::with_capacity(n);
     let mut buf = Vec::with_capacity(n * 200);
+    // As the server's stream: a vector from the pool, answered over, encoded, handed back.
     g.bench_function("batch_of_1000", |b| {
         b.iter(|| {
             for s in samples.iter_mut() {
@@ -72,17 +74,16 @@ fn bench(c: &mut Criterion) {
                 r.seq += 1;
                 r.t += 1e-3;
             }
-            batch.answer(black_box(&samples), &mut out);
-            let resp = pb::StepBatchResponse {
-                results: std::mem::take(&mut out),
-            };
+            let mut results = batch_results();
+            batch.answer(black_box(&samples), &mut results);
+            let resp = pb::StepBatchResponse { results };
             buf.clear();
             resp.encode(&mut buf).expect("a Vec grows");
-            out = resp.results;
+            resp.recycle();
             black_box(buf.len())
         })
     });
-    // What the server's stream does today: a new answer per message (tonic drops each after encoding).
+    // Before the recycling codec: a new answer per message (tonic's codec drops each after encoding).
     g.bench_function("batch_of_1000_fresh_answer", |b| {
         b.iter(|| {
             for s in samples.iter_mut() {

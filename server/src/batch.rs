@@ -212,7 +212,8 @@ pub fn start(
                 let _ = tx.send(Err(s)).await;
                 return;
             }
-            let mut results = Vec::with_capacity(req.samples.len());
+            // A vector an earlier answer left (dsas_proto::codec): no allocation per vehicle.
+            let mut results = dsas_proto::codec::batch_results();
             let faults = batch.answer(&req.samples, &mut results);
             count(&metrics, req.samples.len() as u64, faults);
             let resp = pb::StepBatchResponse { results };

@@ -1,0 +1,167 @@
+//! The codec of the `SharedControl` service: prost's encoding and decoding, and after a message is
+//! encoded its buffers are handed back ([`Recycle`]) instead of dropped.
+//!
+//! tonic takes each answer of a stream by value, encodes it and drops it. For `StepBatch` that is a
+//! vector of a thousand answers, each with its own `memberships` (and, on a fault, strings): a thousand
+//! allocations and frees a message. With this codec the encoder hands the answer's `results` to a small
+//! pool ([`batch_results`]), from which the next answer of any `StepBatch` stream is written over
+//! (`Batch::answer` reuses the elements, their memberships and strings): no allocation per vehicle
+//! once the pool holds a vector of the batch's size. Every other message is encoded and dropped as by
+//! `tonic_prost::ProstCodec`; decoding is `tonic_prost::ProstDecoder`'s.
+//!
+//! The pool is bounded: at most [`POOL_MAX`] vectors, each of at most [`POOL_MAX_LEN`] answers (a
+//! larger one is dropped), so it keeps at most a few megabytes whatever the streams did.
+
+use std::marker::PhantomData;
+use std::sync::Mutex;
+
+use prost::Message;
+use tonic::codec::{BufferSettings, Codec, EncodeBuf, Encoder};
+use tonic::Status;
+use tonic_prost::ProstDecoder;
+
+use crate::v1 as pb;
+
+/// What becomes of a message once it is encoded: dropped (the default), or its buffers kept for reuse.
+pub trait Recycle: Sized {
+    /// Called with the message just encoded.
+    fn recycle(self) {}
+}
+
+impl Recycle for pb::SynthesizeRequest {}
+impl Recycle for pb::SynthesizeResponse {}
+impl Recycle for pb::GetGainSetRequest {}
+impl Recycle for pb::GainSet {}
+impl Recycle for pb::ListGainSetsRequest {}
+impl Recycle for pb::ListGainSetsResponse {}
+impl Recycle for pb::StepRequest {}
+impl Recycle for pb::StepResponse {}
+impl Recycle for pb::StepBatchRequest {}
+
+/// The answers of an encoded `StepBatchResponse` go to the pool.
+impl Recycle for pb::StepBatchResponse {
+    fn recycle(self) {
+        let results = self.results;
+        if results.capacity() == 0 || results.capacity() > POOL_MAX_LEN {
+            return;
+        }
+        let mut pool = POOL
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if pool.len() < POOL_MAX {
+            pool.push(results);
+        }
+    }
+}
+
+/// Most vectors the pool keeps.
+pub const POOL_MAX: usize = 8;
+/// Largest vector (in answers) the pool keeps.
+pub const POOL_MAX_LEN: usize = 8192;
+
+static POOL: Mutex<Vec<Vec<pb::VehicleStepResponse>>> = Mutex::new(Vec::new());
+
+/// A vector to write a `StepBatchResponse`'s answers over: one handed back by the encoder (its
+/// elements kept, to be overwritten), or a new one.
+pub fn batch_results() -> Vec<pb::VehicleStepResponse> {
+    POOL.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .pop()
+        .unwrap_or_default()
+}
+
+/// prost's codec, with [`Recycle`] after encoding (the `codec_path` of the generated service).
+#[derive(Debug, Clone)]
+pub struct RecyclingCodec<T, U>(PhantomData<(T, U)>);
+
+impl<T, U> Default for RecyclingCodec<T, U> {
+    fn default() -> Self {
+        Self(PhantomData)
+    }
+}
+
+impl<T, U> Codec for RecyclingCodec<T, U>
+where
+    T: Message + Recycle + Send + 'static,
+    U: Message + Default + Send + 'static,
+{
+    type Encode = T;
+    type Decode = U;
+    type Encoder = RecyclingEncoder<T>;
+    type Decoder = ProstDecoder<U>;
+
+    fn encoder(&mut self) -> Self::Encoder {
+        RecyclingEncoder(PhantomData)
+    }
+
+    fn decoder(&mut self) -> Self::Decoder {
+        ProstDecoder::new(BufferSettings::default())
+    }
+}
+
+/// Encodes as prost does, then [`Recycle::recycle`]s the message.
+#[derive(Debug, Clone)]
+pub struct RecyclingEncoder<T>(PhantomData<T>);
+
+impl<T: Message + Recycle> Encoder for RecyclingEncoder<T> {
+    type Item = T;
+    type Error = Status;
+
+    fn encode(&mut self, item: T, buf: &mut EncodeBuf<'_>) -> Result<(), Status> {
+        // tonic reserves the buffer for the message: encoding cannot run out of space.
+        item.encode(buf)
+            .map_err(|e| Status::internal(format!("encoding a message: {e}")))?;
+        item.recycle();
+        Ok(())
+    }
+
+    fn buffer_settings(&self) -> BufferSettings {
+        BufferSettings::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn answer(n: usize) -> pb::StepBatchResponse {
+        pb::StepBatchResponse {
+            results: (0..n)
+                .map(|k| pb::VehicleStepResponse {
+                    vehicle: k as u32,
+                    step: Some(pb::StepResponse {
+                        memberships: vec![0.125; 8],
+                        ..Default::default()
+                    }),
+                })
+                .collect(),
+        }
+    }
+
+    // One test: the pool is global, and other tests of this binary do not touch it.
+    #[test]
+    fn an_encoded_batch_answer_comes_back_with_its_buffers_and_the_pool_is_bounded() {
+        POOL.lock().unwrap().clear();
+        answer(1000).recycle();
+        let back = batch_results();
+        assert_eq!(back.len(), 1000, "the elements are kept, to be overwritten");
+        assert!(back
+            .iter()
+            .all(|r| r.step.as_ref().unwrap().memberships.capacity() >= 8));
+        assert!(
+            batch_results().is_empty(),
+            "the pool gave its one vector away"
+        );
+
+        // Bounded: at most POOL_MAX vectors, none longer than POOL_MAX_LEN.
+        answer(POOL_MAX_LEN + 1).recycle();
+        assert_eq!(POOL.lock().unwrap().len(), 0);
+        for _ in 0..POOL_MAX + 3 {
+            answer(2).recycle();
+        }
+        assert_eq!(POOL.lock().unwrap().len(), POOL_MAX);
+        // Other messages are dropped as before.
+        pb::StepResponse::default().recycle();
+        assert_eq!(POOL.lock().unwrap().len(), POOL_MAX);
+    }
+}
