@@ -64,7 +64,7 @@ fn cmd_campaign(a: CampaignArgs) -> Result<(), ClientError> {
     let source = match &a.source.server {
         Some(url) => CampaignSource::Server {
             remote: a.remote.config(url)?,
-            batch_size: a.batch_size.max(1),
+            batch_size: a.batch_size,
         },
         None => CampaignSource::Local {
             cache: a.cache.clone().unwrap_or_else(|| a.out.join("gain-sets")),

@@ -5,12 +5,13 @@
 //! vector of a thousand answers, each with its own `memberships` (and, on a fault, strings): a thousand
 //! allocations and frees a message. With this codec the encoder hands the answer's `results` to a small
 //! pool ([`batch_results`]), from which the next answer of any `StepBatch` stream is written over
-//! (`Batch::answer` reuses the elements, their memberships and strings): no allocation per vehicle
+//! (`Batch::answer` reuses the elements and their memberships): no allocation per vehicle
 //! once the pool holds a vector of the batch's size. Every other message is encoded and dropped as by
 //! `tonic_prost::ProstCodec`; decoding is `tonic_prost::ProstDecoder`'s.
 //!
 //! The pool is bounded: at most [`POOL_MAX`] vectors, each of at most [`POOL_MAX_LEN`] answers (a
-//! larger one is dropped), so it keeps at most a few megabytes whatever the streams did.
+//! larger one is dropped), so it keeps at most about 16 MB (8 x 8 192 answers of about 250 bytes)
+//! whatever the streams did. A vehicle with a fault still allocates its fault's message.
 
 use std::marker::PhantomData;
 use std::sync::Mutex;

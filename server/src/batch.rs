@@ -70,7 +70,8 @@ impl Batch {
     }
 
     /// The answer to one message's samples, in their order, written over `out` (its elements and their
-    /// memberships and strings are reused: no allocation per vehicle once `out` has held as many);
+    /// memberships and strings are reused: no allocation per vehicle once `out` has held as many, but
+    /// for the message of a fault);
     /// returns how many of the samples were answered with a fault.
     pub fn answer(
         &mut self,

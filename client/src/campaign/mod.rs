@@ -59,6 +59,12 @@ pub struct CampaignOptions {
     pub quiet: bool,
 }
 
+/// Most runs of one campaign (each run's draw is kept for its report row).
+pub const MAX_RUNS: u64 = 10_000_000;
+/// Most runs on one StepBatch stream: a message of that many samples stays well inside the server's
+/// 4 MiB message limit, and its answer's vector inside the codec's pool.
+pub const MAX_BATCH_SIZE: usize = dsas_proto::codec::POOL_MAX_LEN;
+
 /// The speed-profile bound on road files, m/s^2: that of `dsas run lane-keeping`.
 const ROAD_LATERAL_ACCEL_MPS2: f64 = scenario::LANE_KEEPING_LATERAL_ACCEL_MPS2;
 
@@ -133,7 +139,9 @@ impl Setting {
     }
 }
 
-/// What a run measured, gathered sample by sample.
+/// What a run measured, gathered sample by sample. E(P) and `mu` are the law's, so they count only on the
+/// steps it evaluated: a step with an outage (no answer) or a fault (the law withheld, the torque on its
+/// ramp) carries no `x'Px`, and is counted in `unevaluated` instead.
 #[derive(Debug, Clone, Default)]
 pub struct Record {
     pub max_abs: MaxAbs,
@@ -152,6 +160,14 @@ impl Record {
     pub fn add(&mut self, s: &Sample) {
         self.max_abs.add(s);
         self.steps += 1;
+        if !s.controller_ok {
+            self.outages += 1;
+            return;
+        }
+        if !s.fault.is_empty() {
+            self.faults += 1;
+            return;
+        }
         if !s.in_invariant_set {
             self.outside += 1;
             self.first_exit_s.get_or_insert(s.t);
@@ -160,8 +176,11 @@ impl Record {
         self.mu_sum += s.mu;
         self.saturated += u64::from(s.saturated);
         self.beyond_curvature += u64::from(s.beyond_curvature_bound);
-        self.faults += u64::from(!s.fault.is_empty() && s.controller_ok);
-        self.outages += u64::from(!s.controller_ok);
+    }
+
+    /// Steps the law evaluated.
+    pub fn evaluated(&self) -> u64 {
+        self.steps - self.faults - self.outages
     }
 }
 
@@ -198,6 +217,7 @@ pub struct RunRow {
     pub max_abs_delta_dot: f64,
     pub max_abs_assist_torque: f64,
     pub max_abs_driver_torque: f64,
+    /// Over the steps the law evaluated (neither a fault nor an outage), as `saturated_fraction`.
     pub mu_mean: f64,
     pub saturated_fraction: f64,
     pub beyond_curvature_steps: u64,
@@ -207,7 +227,7 @@ pub struct RunRow {
 
 fn row(set: &Setting, spec: &RunSpec, r: &Record, dt: f64) -> RunRow {
     let c = set.gain_set.problem.design.constraints;
-    let n = r.steps.max(1) as f64;
+    let n = r.evaluated().max(1) as f64;
     let (engagement, scale, delay) = match spec.driver {
         DriverSpec::Linear => (1.0, None, None),
         DriverSpec::Human {
@@ -295,9 +315,13 @@ pub struct Envelope {
     pub max_abs_y_l: f64,
     pub output_bound_m: f64,
     pub constraints_respected_share: f64,
-    /// No run inside the envelope left E(P).
+    /// No run inside the envelope left E(P) on a step the law evaluated (true, and says nothing, when
+    /// `runs` is 0).
     pub certificate_holds: bool,
     pub violations: Vec<Violation>,
+    /// Runs inside the envelope with steps the law did not evaluate (faults, outages): E(P) is unknown
+    /// there, so they are checked only on their other steps.
+    pub runs_with_unevaluated_steps: Vec<u64>,
 }
 
 /// `summary.json`.
@@ -487,8 +511,18 @@ fn run_server(
 /// Run the campaign, write its report under `o.out`, and return its summary. A run inside the
 /// envelope that left E(P) is [`ClientError::CertificateViolated`], after the reports are written.
 pub fn run_campaign(o: &CampaignOptions) -> Result<CampaignSummary, ClientError> {
-    if o.runs == 0 {
-        return Err(ClientError::usage("--runs must be at least 1"));
+    if !(1..=MAX_RUNS).contains(&o.runs) {
+        return Err(ClientError::usage(format!(
+            "--runs {}: must be in [1, {MAX_RUNS}]",
+            o.runs
+        )));
+    }
+    if let CampaignSource::Server { batch_size, .. } = &o.source {
+        if !(1..=MAX_BATCH_SIZE).contains(batch_size) {
+            return Err(ClientError::usage(format!(
+                "--batch-size {batch_size}: must be in [1, {MAX_BATCH_SIZE}]"
+            )));
+        }
     }
     let set = setting(o)?;
     let specs = specs(o, &set);
@@ -668,6 +702,11 @@ fn summarize(
             ),
             certificate_holds: violations.is_empty(),
             violations,
+            runs_with_unevaluated_steps: inside
+                .iter()
+                .filter(|r| r.law_fault_steps + r.outage_steps > 0)
+                .map(|r| r.run)
+                .collect(),
         },
         by_wind,
         files: Vec::new(),
@@ -677,28 +716,49 @@ fn summarize(
 /// The command line that replays run `run` of this campaign with its whole trace: the space and the
 /// problem as [`run_campaign`] wrote them into the output directory, the same roads and control source.
 fn replay_command(o: &CampaignOptions, run: u64) -> String {
-    let q = |p: &Path| {
-        let s = p.display().to_string();
-        if s.contains(|c: char| c.is_whitespace() || "'\"$()".contains(c)) {
-            format!("'{}'", s.replace('\'', "'\\''"))
+    let q = |v: &str| {
+        if !v.is_empty()
+            && v.chars()
+                .all(|c| c.is_ascii_alphanumeric() || "_./:=-+,@%".contains(c))
+        {
+            v.to_string()
         } else {
-            s
+            format!("'{}'", v.replace('\'', "'\\''"))
         }
     };
+    let p = |p: &Path| q(&p.display().to_string());
     let mut c = format!(
         "dsas campaign --seed {} --replay {run} --space {} --problem {}",
         o.seed,
-        q(&o.out.join(SPACE_FILE)),
-        q(&o.out.join(PROBLEM_FILE))
+        p(&o.out.join(SPACE_FILE)),
+        p(&o.out.join(PROBLEM_FILE))
     );
     match &o.source {
-        CampaignSource::Local { cache } => c.push_str(&format!(" --local --cache {}", q(cache))),
-        CampaignSource::Server { remote, .. } => c.push_str(&format!(" --server {}", remote.url)),
+        CampaignSource::Local { cache } => c.push_str(&format!(" --local --cache {}", p(cache))),
+        CampaignSource::Server { remote, .. } => {
+            c.push_str(&format!(" --server {}", q(&remote.url)));
+            if let Some(ca) = &remote.tls_ca {
+                c.push_str(&format!(" --tls-ca {}", p(ca)));
+            }
+            if let Some(d) = &remote.tls_domain {
+                c.push_str(&format!(" --tls-domain {}", q(d)));
+            }
+            if remote.auth_token.is_some() {
+                c.push_str(" (with DSAS_AUTH_TOKEN set)");
+            }
+        }
     }
     if let Some(d) = &o.roads_dir {
-        c.push_str(&format!(" --roads {} --lane {}", q(d), o.road_options.lane));
+        c.push_str(&format!(
+            " --roads {} --lane {}",
+            p(d),
+            q(&o.road_options.lane.to_string())
+        ));
+        if let Some(id) = &o.road_options.road_id {
+            c.push_str(&format!(" --road-id {}", q(id)));
+        }
     }
-    c.push_str(&format!(" --out {}", q(&o.out.join("replay"))));
+    c.push_str(&format!(" --out {}", p(&o.out.join("replay"))));
     c
 }
 
@@ -829,6 +889,7 @@ mod tests {
                 constraints_respected_share: 1.0,
                 certificate_holds: violations.is_empty(),
                 violations,
+                runs_with_unevaluated_steps: Vec::new(),
             },
             by_wind: Vec::new(),
             files: Vec::new(),
@@ -853,6 +914,61 @@ mod tests {
             "{m}"
         );
         assert!(describe(&summary(Vec::new())).contains("0 left E(P)"));
+    }
+
+    #[test]
+    fn steps_without_the_law_do_not_count_as_leaving_e_p() {
+        let mut r = Record::default();
+        // An outage (no answer) and a fault (the law withheld): no x'Px, whatever the sample says.
+        r.add(&Sample::default());
+        r.add(&Sample {
+            controller_ok: true,
+            fault: "missing_input",
+            ..Sample::default()
+        });
+        assert_eq!(
+            (r.outside, r.outages, r.faults, r.evaluated()),
+            (0, 1, 1, 0)
+        );
+        assert_eq!(r.first_exit_s, None);
+        r.add(&Sample {
+            t: 0.5,
+            controller_ok: true,
+            lyapunov: 1.2,
+            mu: 0.4,
+            ..Sample::default()
+        });
+        assert_eq!(
+            (r.outside, r.first_exit_s, r.evaluated()),
+            (1, Some(0.5), 1)
+        );
+        assert_eq!((r.max_lyapunov, r.mu_sum), (1.2, 0.4));
+    }
+
+    #[test]
+    fn the_replay_command_quotes_what_a_shell_would_split() {
+        let o = CampaignOptions {
+            runs: 1,
+            seed: 9,
+            space: Space::default(),
+            roads_dir: Some(PathBuf::from("my roads;x")),
+            road_options: RoadOptions {
+                lane: crate::sim::LaneChoice::Id(-2),
+                road_id: Some("7".into()),
+            },
+            problem: None,
+            source: CampaignSource::Local {
+                cache: PathBuf::from("c"),
+            },
+            out: PathBuf::from("o"),
+            plots: false,
+            quiet: true,
+        };
+        assert_eq!(
+            replay_command(&o, 3),
+            "dsas campaign --seed 9 --replay 3 --space o/space.json --problem o/problem.json --local \
+             --cache c --roads 'my roads;x' --lane -2 --road-id 7 --out o/replay"
+        );
     }
 
     #[test]

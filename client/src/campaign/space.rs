@@ -12,6 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ClientError;
 
+/// How far inside the premise range the default speeds are drawn, m/s.
+pub const SPEED_MARGIN_MPS: f64 = 0.5;
+
 /// A closed interval `[lo, hi]`.
 pub type Range = [f64; 2];
 
@@ -24,8 +27,9 @@ pub struct Space {
     pub duration_s: f64,
     /// Integration step, s.
     pub dt_s: f64,
-    /// Speed, m/s; `None`: the gain set's premise range `[v_min, v_max]`. Constant on straight roads,
-    /// the cap of the road's speed profile on road files.
+    /// Speed, m/s; `None`: the gain set's premise range `[v_min, v_max]` less 0.5 m/s at either end (the
+    /// speed regulator's small deviations under wind stay inside it). Constant on straight roads, the cap
+    /// of the road's speed profile on road files.
     pub speed_mps: Option<Range>,
     /// Wind amplitude as a fraction of the certified bound (`> 1` is beyond it); its sign is drawn.
     pub wind_fraction: Range,
@@ -80,24 +84,24 @@ impl Space {
     pub fn validate(&self, v_min: f64, v_max: f64) -> Result<(), ClientError> {
         let bad =
             |field: &str, why: &str| ClientError::usage(format!("campaign space {field}: {why}"));
-        let range = |field: &str, r: Range, lo: f64| {
-            if r.iter().all(|v| v.is_finite()) && r[0] <= r[1] && r[0] >= lo {
+        let range = |field: &str, r: Range, lo: f64, hi: f64| {
+            if r.iter().all(|v| v.is_finite()) && r[0] <= r[1] && r[0] >= lo && r[1] <= hi {
                 Ok(())
             } else {
                 Err(bad(
                     field,
-                    &format!("must be [lo, hi], finite, lo <= hi, lo >= {lo}"),
+                    &format!("must be [lo, hi] with {lo} <= lo <= hi <= {hi}"),
                 ))
             }
         };
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 3600.0) {
             return Err(bad("durationS", "must be in (0, 3600] s"));
         }
-        if !(self.dt_s > 0.0 && self.dt_s <= 0.01) {
-            return Err(bad("dtS", "must be in (0, 0.01] s"));
+        if !(self.dt_s >= 1e-5 && self.dt_s <= 0.01) {
+            return Err(bad("dtS", "must be in [1e-5, 0.01] s"));
         }
         if let Some(v) = self.speed_mps {
-            range("speedMps", v, 0.0)?;
+            range("speedMps", v, 0.0, f64::MAX)?;
             if v[0] < v_min || v[1] > v_max {
                 return Err(bad(
                     "speedMps",
@@ -105,16 +109,13 @@ impl Space {
                 ));
             }
         }
-        range("windFraction", self.wind_fraction, 0.0)?;
-        range("windOnsetS", self.wind_onset_s, 0.0)?;
-        range("windLengthS", self.wind_length_s, 0.0)?;
-        range("engagement", self.engagement, 0.0)?;
-        range("driverGainScale", self.driver_gain_scale, 0.0)?;
-        range("driverDelayS", self.driver_delay_s, 0.0)?;
-        range("driverState", self.driver_state, 0.0)?;
-        if self.driver_state[1] > 1.0 {
-            return Err(bad("driverState", "DS lies in [0, 1]"));
-        }
+        range("windFraction", self.wind_fraction, 0.0, 100.0)?;
+        range("windOnsetS", self.wind_onset_s, 0.0, 3600.0)?;
+        range("windLengthS", self.wind_length_s, 0.0, 3600.0)?;
+        range("engagement", self.engagement, 0.0, 10.0)?;
+        range("driverGainScale", self.driver_gain_scale, 0.0, 10.0)?;
+        range("driverDelayS", self.driver_delay_s, 0.0, 2.0)?;
+        range("driverState", self.driver_state, 0.0, 1.0)?;
         for (field, v) in [
             ("windWithinBoundShare", self.wind_within_bound_share),
             ("linearDriverShare", self.linear_driver_share),
@@ -191,7 +192,12 @@ impl RunSpec {
             *v = rng.random::<f64>();
         }
         let road_pick = rng.random_range(0..roads.max(1));
-        let speed = at(space.speed_mps.unwrap_or([v_min, v_max]), u[0]);
+        let speed = at(
+            space
+                .speed_mps
+                .unwrap_or([v_min + SPEED_MARGIN_MPS, v_max - SPEED_MARGIN_MPS]),
+            u[0],
+        );
         let [lo, hi] = space.wind_fraction;
         let within = [lo, hi.min(1.0)];
         let beyond = [lo.max(1.0), hi];
@@ -269,7 +275,7 @@ mod tests {
         let (mut linear, mut within) = (0, 0);
         for i in 0..2000 {
             let r = RunSpec::draw(&s, 1, i, 200.0, (9.0, 25.0), 3);
-            assert!((9.0..=25.0).contains(&r.speed_mps));
+            assert!((9.5..=24.5).contains(&r.speed_mps));
             assert!(r.wind_fraction >= 0.0 && r.wind_fraction <= 16.0);
             within += u32::from(r.wind_fraction <= 1.0);
             assert!((r.wind_n.abs() - 200.0 * r.wind_fraction).abs() < 1e-9);
@@ -341,5 +347,26 @@ mod tests {
             .contains("roadShare"));
         s.road_share = 0.5;
         assert!(s.validate(9.0, 25.0).is_ok());
+        // Bounded above too: a huge wind range, delay or a tiny step would exhaust the machine.
+        let wide = Space {
+            wind_fraction: [0.0, 1e10],
+            ..Space::default()
+        };
+        let slow = Space {
+            driver_delay_s: [0.0, 1e9],
+            ..Space::default()
+        };
+        let tiny = Space {
+            dt_s: 1e-12,
+            ..Space::default()
+        };
+        for (t, field) in [
+            (wide, "windFraction"),
+            (slow, "driverDelayS"),
+            (tiny, "dtS"),
+        ] {
+            let e = t.validate(9.0, 25.0).unwrap_err().to_string();
+            assert!(e.contains(field), "{e}");
+        }
     }
 }
