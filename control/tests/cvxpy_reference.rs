@@ -191,7 +191,11 @@ fn the_curve_certificate_passes_the_independent_verification() {
 /// 1.9420e-2, by 1e4 at 1.9386e-2 with a point that fails the script's verification (-1.4e-5), and
 /// feasibility problems at gamma <= 0.99, 0.999, 0.9999 of Rust's come back `AlmostSolved` or `Solved`
 /// alike: the full, unreduced problem is solved unreliably on this instance, so it cannot confirm the
-/// optimum to 1e-4 either way.
+/// optimum to 1e-4 either way. Tried later that day (gamma problem at the Rust bounds): Clarabel with
+/// `equilibrate_enable=false` 1.9931e-2, `equilibrate_max_iter=100` 1.9881e-2, `presolve_enable=false`
+/// 1.9884e-2, `static_regularization_constant=1e-10` NumericalError; SCS at eps 1e-9 (200 000
+/// iterations, 301 s) `optimal_inaccurate` at 9.1e-5, failing the script's verification. The conic data
+/// cvxpy hands Clarabel: 15 374 x 257, |A| in [0.29, 2 477], column norms up to 2.7e4.
 #[test]
 #[ignore = "the cvxpy solve stops 2.4 % above a certificate its own verification accepts: open, see the doc comment"]
 fn curve_design_matches_cvxpy() {
