@@ -1,5 +1,6 @@
 //! The codec of the `SharedControl` service: prost's encoding and decoding, and after a message is
-//! encoded its buffers are handed back ([`Recycle`]) instead of dropped.
+//! encoded its buffers are handed back ([`Recycle`]) instead of dropped; a message that does not
+//! decode is named by its side ([`Inbound`]).
 //!
 //! tonic takes each answer of a stream by value, encodes it and drops it. For `StepBatch` that is a
 //! vector of a thousand answers, each with its own `memberships` (and, on a fault, strings): a thousand
@@ -7,7 +8,12 @@
 //! pool ([`batch_results`]), from which the next answer of any `StepBatch` stream is written over
 //! (`Batch::answer` reuses the elements and their memberships): no allocation per vehicle
 //! once the pool holds a vector of the batch's size. Every other message is encoded and dropped as by
-//! `tonic_prost::ProstCodec`; decoding is `tonic_prost::ProstDecoder`'s.
+//! `tonic_prost::ProstCodec`.
+//!
+//! Decoding is prost's too, but a message that does not decode is not tonic_prost's `INTERNAL`: a
+//! request the server cannot decode is the caller's bad input, `INVALID_ARGUMENT` with prost's account
+//! of it (which names the message and the field, e.g. `StepRequest.t: invalid wire type`); an answer the
+//! client cannot decode stays `INTERNAL`.
 //!
 //! The pool is bounded: at most [`POOL_MAX`] vectors, each of at most [`POOL_MAX_LEN`] answers (a
 //! larger one is dropped), so it keeps at most about 16 MB (8 x 8 192 answers of about 250 bytes)
@@ -17,9 +23,8 @@ use std::marker::PhantomData;
 use std::sync::Mutex;
 
 use prost::Message;
-use tonic::codec::{BufferSettings, Codec, EncodeBuf, Encoder};
-use tonic::Status;
-use tonic_prost::ProstDecoder;
+use tonic::codec::{BufferSettings, Codec, DecodeBuf, Decoder, EncodeBuf, Encoder};
+use tonic::{Code, Status};
 
 use crate::v1 as pb;
 
@@ -28,6 +33,20 @@ pub trait Recycle: Sized {
     /// Called with the message just encoded.
     fn recycle(self) {}
 }
+
+/// Which side decodes a message: the status of one that does not decode.
+pub trait Inbound {
+    /// A request (decoded by the server): `INVALID_ARGUMENT`, the caller's input.
+    const MALFORMED: Code;
+}
+
+macro_rules! inbound {
+    ($code:expr => $($t:ty),*) => { $(impl Inbound for $t { const MALFORMED: Code = $code; })* };
+}
+inbound!(Code::InvalidArgument => pb::SynthesizeRequest, pb::GetGainSetRequest,
+    pb::ListGainSetsRequest, pb::StepRequest, pb::StepBatchRequest);
+inbound!(Code::Internal => pb::SynthesizeResponse, pb::GainSet, pb::ListGainSetsResponse,
+    pb::StepResponse, pb::StepBatchResponse);
 
 impl Recycle for pb::SynthesizeRequest {}
 impl Recycle for pb::SynthesizeResponse {}
@@ -84,20 +103,43 @@ impl<T, U> Default for RecyclingCodec<T, U> {
 impl<T, U> Codec for RecyclingCodec<T, U>
 where
     T: Message + Recycle + Send + 'static,
-    U: Message + Default + Send + 'static,
+    U: Message + Default + Inbound + Send + 'static,
 {
     type Encode = T;
     type Decode = U;
     type Encoder = RecyclingEncoder<T>;
-    type Decoder = ProstDecoder<U>;
+    type Decoder = NamingDecoder<U>;
 
     fn encoder(&mut self) -> Self::Encoder {
         RecyclingEncoder(PhantomData)
     }
 
     fn decoder(&mut self) -> Self::Decoder {
-        ProstDecoder::new(BufferSettings::default())
+        NamingDecoder(PhantomData)
     }
+}
+
+/// Decodes as prost does; a message that does not decode is [`Inbound::MALFORMED`] with prost's account.
+#[derive(Debug, Clone)]
+pub struct NamingDecoder<U>(PhantomData<U>);
+
+impl<U: Message + Default + Inbound> Decoder for NamingDecoder<U> {
+    type Item = U;
+    type Error = Status;
+
+    fn decode(&mut self, buf: &mut DecodeBuf<'_>) -> Result<Option<U>, Status> {
+        U::decode(buf)
+            .map(Some)
+            .map_err(|e| malformed(U::MALFORMED, &e))
+    }
+
+    fn buffer_settings(&self) -> BufferSettings {
+        BufferSettings::default()
+    }
+}
+
+fn malformed(code: Code, e: &prost::DecodeError) -> Status {
+    Status::new(code, format!("malformed message: {e}"))
 }
 
 /// Encodes as prost does, then [`Recycle::recycle`]s the message.
@@ -124,6 +166,17 @@ impl<T: Message + Recycle> Encoder for RecyclingEncoder<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_request_that_does_not_decode_is_invalid_argument_naming_the_field() {
+        // Field 3 (t, a double) sent as a length-delimited string.
+        let bytes = [0x1a, 0x01, 0x00];
+        let e = pb::StepRequest::decode(&bytes[..]).unwrap_err();
+        let s = malformed(<pb::StepRequest as Inbound>::MALFORMED, &e);
+        assert_eq!(s.code(), Code::InvalidArgument);
+        assert!(s.message().contains("StepRequest.t"), "{}", s.message());
+        assert_eq!(<pb::StepResponse as Inbound>::MALFORMED, Code::Internal);
+    }
 
     fn answer(n: usize) -> pb::StepBatchResponse {
         pb::StepBatchResponse {

@@ -150,7 +150,95 @@ async fn bad_request_is_invalid_argument_naming_the_field() {
     assert_eq!(e.code(), Code::InvalidArgument);
     assert!(e.message().starts_with("id: "), "{}", e.message());
 
+    // Bytes that are not the message: INVALID_ARGUMENT naming the message and the field (tonic's own
+    // codec said INTERNAL), on a unary call and on the Step stream.
+    let channel = tonic::transport::Channel::from_shared(server.url())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut raw = tonic::client::Grpc::new(channel);
+    raw.ready().await.unwrap();
+    // GetGainSetRequest.id (field 1, a string) sent as a varint.
+    let e = raw
+        .unary(
+            tonic::Request::new(vec![0x08, 0x01]),
+            tonic::codegen::http::uri::PathAndQuery::from_static(
+                "/dsas.v1.SharedControl/GetGainSet",
+            ),
+            RawCodec,
+        )
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert!(
+        e.message().contains("GetGainSetRequest.id"),
+        "{}",
+        e.message()
+    );
+    // StepRequest.t (field 3, a double) sent as a string.
+    raw.ready().await.unwrap();
+    let mut answers = raw
+        .streaming(
+            tonic::Request::new(tokio_stream::iter(vec![vec![0x1a, 0x01, 0x00]])),
+            tonic::codegen::http::uri::PathAndQuery::from_static("/dsas.v1.SharedControl/Step"),
+            RawCodec,
+        )
+        .await
+        .unwrap()
+        .into_inner();
+    let e = answers.message().await.unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    assert!(e.message().contains("StepRequest.t"), "{}", e.message());
+
     assert_eq!(server.metric("dsas_syntheses_total"), 0.0);
+}
+
+/// Messages as raw bytes: to send what no generated client would.
+#[derive(Debug, Clone, Copy, Default)]
+struct RawCodec;
+
+impl tonic::codec::Codec for RawCodec {
+    type Encode = Vec<u8>;
+    type Decode = Vec<u8>;
+    type Encoder = RawCodec;
+    type Decoder = RawCodec;
+
+    fn encoder(&mut self) -> Self {
+        RawCodec
+    }
+
+    fn decoder(&mut self) -> Self {
+        RawCodec
+    }
+}
+
+impl tonic::codec::Encoder for RawCodec {
+    type Item = Vec<u8>;
+    type Error = tonic::Status;
+
+    fn encode(
+        &mut self,
+        item: Vec<u8>,
+        dst: &mut tonic::codec::EncodeBuf<'_>,
+    ) -> Result<(), tonic::Status> {
+        use prost::bytes::BufMut as _;
+        dst.put_slice(&item);
+        Ok(())
+    }
+}
+
+impl tonic::codec::Decoder for RawCodec {
+    type Item = Vec<u8>;
+    type Error = tonic::Status;
+
+    fn decode(
+        &mut self,
+        src: &mut tonic::codec::DecodeBuf<'_>,
+    ) -> Result<Option<Vec<u8>>, tonic::Status> {
+        use prost::bytes::Buf as _;
+        Ok(Some(src.copy_to_bytes(src.remaining()).to_vec()))
+    }
 }
 
 #[tokio::test]
