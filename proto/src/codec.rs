@@ -17,7 +17,7 @@
 //!
 //! The pool is bounded: at most [`POOL_MAX`] vectors, each of at most [`POOL_MAX_LEN`] answers (a
 //! larger one is dropped), so it keeps at most about 16 MB (8 x 8 192 answers of about 250 bytes)
-//! whatever the streams did. A vehicle with a fault still allocates its fault's message.
+//! whatever the streams did.
 
 use std::marker::PhantomData;
 use std::sync::Mutex;

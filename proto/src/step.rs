@@ -103,7 +103,10 @@ impl pb::StepResponse {
         self.fault_field.clear();
         match out.fault {
             Some(f) => {
-                self.fault.push_str(&f.message());
+                // `Fault::message`, written into the reused buffer (no allocation).
+                self.fault.push_str(f.field);
+                self.fault.push_str(": ");
+                self.fault.push_str(f.code.describe());
                 self.fault_code = fault_code(f.code).into();
                 self.fault_field.push_str(f.field);
             }

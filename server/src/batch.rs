@@ -70,8 +70,7 @@ impl Batch {
     }
 
     /// The answer to one message's samples, in their order, written over `out` (its elements and their
-    /// memberships and strings are reused: no allocation per vehicle once `out` has held as many, but
-    /// for the message of a fault);
+    /// memberships and strings are reused: no allocation per vehicle once `out` has held as many);
     /// returns how many of the samples were answered with a fault.
     pub fn answer(
         &mut self,

@@ -1,6 +1,6 @@
 //! StepBatch's hot path allocates nothing per vehicle once warm (issue 13): the answer of a message is
 //! written over a vector an earlier answer handed back after encoding (`dsas_proto::codec`), elements,
-//! memberships and strings included. Counted with a global allocator that counts every allocation of
+//! memberships and strings (a fault's message too) included. Counted with a global allocator that counts every allocation of
 //! this test binary; the same count without the recycling shows what the test would catch.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -63,9 +63,15 @@ fn samples(seq: u64) -> Vec<pb::VehicleSample> {
 
 /// Allocations per message over `MESSAGES` messages after three to warm up; `fresh` gives each answer a
 /// new vector, as tonic's own codec leaves the server to do.
-fn allocations_per_message(batch: &mut Batch, fresh: bool, seq: &mut u64) -> f64 {
+fn allocations_per_message(batch: &mut Batch, fresh: bool, faulted: bool, seq: &mut u64) -> f64 {
     let mut buf = Vec::with_capacity(VEHICLES * 256);
     let mut input = samples(0);
+    if faulted {
+        // A missing measurement: every vehicle's answer is a fault with its message.
+        for s in input.iter_mut() {
+            s.step.as_mut().expect("set").driver_state = None;
+        }
+    }
     let mut count = 0;
     for m in 0..3 + MESSAGES {
         *seq += 1;
@@ -89,7 +95,7 @@ fn allocations_per_message(batch: &mut Batch, fresh: bool, seq: &mut u64) -> f64
         if m >= 3 {
             count += ALLOCATIONS.load(Ordering::Relaxed) - before;
         }
-        assert_eq!(faults, 0);
+        assert_eq!(faults, if faulted { VEHICLES as u64 } else { 0 });
     }
     count as f64 / MESSAGES as f64
 }
@@ -103,12 +109,20 @@ fn a_warm_batch_answer_allocates_nothing_per_vehicle() {
     let mut batch = Batch::new(DEFAULT_RAMP_RATE);
     batch.declare(g.id.clone(), PdcLaw::from_gain_set(&g));
     let mut seq = 0;
-    let recycled = allocations_per_message(&mut batch, false, &mut seq);
-    let fresh = allocations_per_message(&mut batch, true, &mut seq);
-    eprintln!("allocations a message of {VEHICLES}: {recycled} recycled, {fresh} fresh");
+    let recycled = allocations_per_message(&mut batch, false, false, &mut seq);
+    let faulted = allocations_per_message(&mut batch, false, true, &mut seq);
+    let fresh = allocations_per_message(&mut batch, true, false, &mut seq);
+    eprintln!(
+        "allocations a message of {VEHICLES}: {recycled} recycled, {faulted} recycled with a fault \
+         each, {fresh} fresh"
+    );
     assert!(
         recycled < 1.0,
         "{recycled} allocations a message of {VEHICLES} vehicles with the answers recycled"
+    );
+    assert!(
+        faulted < 1.0,
+        "{faulted} allocations a message of {VEHICLES} faulted vehicles with the answers recycled"
     );
     assert!(
         fresh >= VEHICLES as f64,
