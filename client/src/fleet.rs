@@ -199,11 +199,7 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
         synthesize_phase_seconds: synth_end.map_or(0.0, |a| (a - t0).as_secs_f64()),
         step_phase_seconds: step_phase,
         steps_total,
-        steps_per_second: if step_phase > 0.0 {
-            steps_total as f64 / step_phase
-        } else {
-            0.0
-        },
+        steps_per_second: crate::stats::per_second(steps_total, step_phase),
         step_latency: Latency::of(
             done.iter_mut()
                 .flat_map(|d| d.latencies.drain(..))
@@ -343,11 +339,7 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
         synthesize_phase_seconds: (synth_end - t0).as_secs_f64(),
         step_phase_seconds: step_phase,
         steps_total,
-        steps_per_second: if step_phase > 0.0 {
-            steps_total as f64 / step_phase
-        } else {
-            0.0
-        },
+        steps_per_second: crate::stats::per_second(steps_total, step_phase),
         step_latency: round_trip,
         outage_steps: per_client.iter().map(|c| c.outage_steps).sum(),
         reconnects,

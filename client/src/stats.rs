@@ -1,6 +1,15 @@
-//! Latency percentiles (nearest rank) and the machine's load average.
+//! Latency percentiles (nearest rank), rates, and the machine's load average.
 
 use serde::Serialize;
+
+/// `count` per `seconds` (0 for an empty interval).
+pub fn per_second(count: u64, seconds: f64) -> f64 {
+    if seconds > 0.0 {
+        count as f64 / seconds
+    } else {
+        0.0
+    }
+}
 
 /// Percentiles of a latency sample, in microseconds.
 #[derive(Debug, Clone, Serialize, PartialEq)]

@@ -1,6 +1,6 @@
 //! The codec of the `SharedControl` service: prost's encoding and decoding, and after a message is
-//! encoded its buffers are handed back ([`Recycle`]) instead of dropped; a message that does not
-//! decode is named by its side ([`Inbound`]).
+//! encoded its buffers are handed back ([`Wire::recycle`]) instead of dropped; a message that does not
+//! decode is named by its side ([`Wire::MALFORMED`]).
 //!
 //! tonic takes each answer of a stream by value, encodes it and drops it. For `StepBatch` that is a
 //! vector of a thousand answers, each with its own `memberships` (and, on a fault, strings): a thousand
@@ -28,38 +28,29 @@ use tonic::{Code, Status};
 
 use crate::v1 as pb;
 
-/// What becomes of a message once it is encoded: dropped (the default), or its buffers kept for reuse.
-pub trait Recycle: Sized {
+/// A message of the service as the codec handles it: what becomes of it once encoded (dropped by
+/// default, or its buffers kept for reuse) and the status of bytes that do not decode as it.
+pub trait Wire: Sized {
+    /// A request (decoded by the server): `INVALID_ARGUMENT`, the caller's input; an answer (decoded
+    /// by the client): `INTERNAL`.
+    const MALFORMED: Code;
+
     /// Called with the message just encoded.
     fn recycle(self) {}
 }
 
-/// Which side decodes a message: the status of one that does not decode.
-pub trait Inbound {
-    /// A request (decoded by the server): `INVALID_ARGUMENT`, the caller's input.
-    const MALFORMED: Code;
+macro_rules! wire {
+    ($code:expr => $($t:ty),*) => { $(impl Wire for $t { const MALFORMED: Code = $code; })* };
 }
-
-macro_rules! inbound {
-    ($code:expr => $($t:ty),*) => { $(impl Inbound for $t { const MALFORMED: Code = $code; })* };
-}
-inbound!(Code::InvalidArgument => pb::SynthesizeRequest, pb::GetGainSetRequest,
+wire!(Code::InvalidArgument => pb::SynthesizeRequest, pb::GetGainSetRequest,
     pb::ListGainSetsRequest, pb::StepRequest, pb::StepBatchRequest);
-inbound!(Code::Internal => pb::SynthesizeResponse, pb::GainSet, pb::ListGainSetsResponse,
-    pb::StepResponse, pb::StepBatchResponse);
-
-impl Recycle for pb::SynthesizeRequest {}
-impl Recycle for pb::SynthesizeResponse {}
-impl Recycle for pb::GetGainSetRequest {}
-impl Recycle for pb::GainSet {}
-impl Recycle for pb::ListGainSetsRequest {}
-impl Recycle for pb::ListGainSetsResponse {}
-impl Recycle for pb::StepRequest {}
-impl Recycle for pb::StepResponse {}
-impl Recycle for pb::StepBatchRequest {}
+wire!(Code::Internal => pb::SynthesizeResponse, pb::GainSet, pb::ListGainSetsResponse,
+    pb::StepResponse);
 
 /// The answers of an encoded `StepBatchResponse` go to the pool.
-impl Recycle for pb::StepBatchResponse {
+impl Wire for pb::StepBatchResponse {
+    const MALFORMED: Code = Code::Internal;
+
     fn recycle(self) {
         let results = self.results;
         if results.capacity() == 0 || results.capacity() > POOL_MAX_LEN {
@@ -90,7 +81,7 @@ pub fn batch_results() -> Vec<pb::VehicleStepResponse> {
         .unwrap_or_default()
 }
 
-/// prost's codec, with [`Recycle`] after encoding (the `codec_path` of the generated service).
+/// prost's codec, with [`Wire::recycle`] after encoding (the `codec_path` of the generated service).
 #[derive(Debug, Clone)]
 pub struct RecyclingCodec<T, U>(PhantomData<(T, U)>);
 
@@ -102,8 +93,8 @@ impl<T, U> Default for RecyclingCodec<T, U> {
 
 impl<T, U> Codec for RecyclingCodec<T, U>
 where
-    T: Message + Recycle + Send + 'static,
-    U: Message + Default + Inbound + Send + 'static,
+    T: Message + Wire + Send + 'static,
+    U: Message + Default + Wire + Send + 'static,
 {
     type Encode = T;
     type Decode = U;
@@ -119,11 +110,11 @@ where
     }
 }
 
-/// Decodes as prost does; a message that does not decode is [`Inbound::MALFORMED`] with prost's account.
+/// Decodes as prost does; a message that does not decode is [`Wire::MALFORMED`] with prost's account.
 #[derive(Debug, Clone)]
 pub struct NamingDecoder<U>(PhantomData<U>);
 
-impl<U: Message + Default + Inbound> Decoder for NamingDecoder<U> {
+impl<U: Message + Default + Wire> Decoder for NamingDecoder<U> {
     type Item = U;
     type Error = Status;
 
@@ -142,11 +133,11 @@ fn malformed(code: Code, e: &prost::DecodeError) -> Status {
     Status::new(code, format!("malformed message: {e}"))
 }
 
-/// Encodes as prost does, then [`Recycle::recycle`]s the message.
+/// Encodes as prost does, then [`Wire::recycle`]s the message.
 #[derive(Debug, Clone)]
 pub struct RecyclingEncoder<T>(PhantomData<T>);
 
-impl<T: Message + Recycle> Encoder for RecyclingEncoder<T> {
+impl<T: Message + Wire> Encoder for RecyclingEncoder<T> {
     type Item = T;
     type Error = Status;
 
@@ -172,10 +163,10 @@ mod tests {
         // Field 3 (t, a double) sent as a length-delimited string.
         let bytes = [0x1a, 0x01, 0x00];
         let e = pb::StepRequest::decode(&bytes[..]).unwrap_err();
-        let s = malformed(<pb::StepRequest as Inbound>::MALFORMED, &e);
+        let s = malformed(<pb::StepRequest as Wire>::MALFORMED, &e);
         assert_eq!(s.code(), Code::InvalidArgument);
         assert!(s.message().contains("StepRequest.t"), "{}", s.message());
-        assert_eq!(<pb::StepResponse as Inbound>::MALFORMED, Code::Internal);
+        assert_eq!(<pb::StepResponse as Wire>::MALFORMED, Code::Internal);
     }
 
     fn answer(n: usize) -> pb::StepBatchResponse {

@@ -9,7 +9,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use dsas_control::safety::DEFAULT_RAMP_RATE;
 use dsas_control::{synthesize, PdcLaw, Problem, SafetyStage};
-use dsas_proto::codec::{batch_results, Recycle};
+use dsas_proto::codec::{batch_results, Wire};
 use dsas_proto::v1 as pb;
 use dsas_server::batch::Batch;
 use dsas_server::step::evaluate;

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use dsas_control::safety::DEFAULT_RAMP_RATE;
 use dsas_control::{GainSet, PdcLaw};
-use dsas_proto::codec::{batch_results, Recycle};
+use dsas_proto::codec::{batch_results, Wire};
 use dsas_proto::v1 as pb;
 use dsas_server::batch::Batch;
 use prost::Message;

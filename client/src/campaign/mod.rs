@@ -487,17 +487,13 @@ fn run_server(
             if samples.is_empty() {
                 break;
             }
-            let active: Vec<usize> = samples.iter().map(|s| s.vehicle as usize).collect();
-            let mut answers = session.exchange(samples).into_iter();
-            // Pair each active vehicle with its answer, then advance them in parallel.
-            let mut work: Vec<(&mut (Vehicle<'_>, Record), _)> = Vec::with_capacity(active.len());
-            let mut next = active.iter().peekable();
-            for (i, v) in vehicles.iter_mut().enumerate() {
-                if next.peek() == Some(&&i) {
-                    next.next();
-                    work.push((v, answers.next().expect("one answer per sample")));
-                }
-            }
+            // The samples are the not-yet-done vehicles in order (measure() does not change that).
+            let answers = session.exchange(samples);
+            let work: Vec<_> = vehicles
+                .iter_mut()
+                .filter(|(v, _)| !v.done())
+                .zip(answers)
+                .collect();
             work.into_par_iter()
                 .for_each(|((v, rec), a)| rec.add(&v.advance(a)));
         }
@@ -676,11 +672,7 @@ fn summarize(
         roads: set.roads.iter().map(|r| r.name().to_string()).collect(),
         steps_total,
         wall_seconds: wall,
-        vehicle_steps_per_second: if wall > 0.0 {
-            steps_total as f64 / wall
-        } else {
-            0.0
-        },
+        vehicle_steps_per_second: crate::stats::per_second(steps_total, wall),
         constraints_respected_share: share(
             rows.iter().filter(|r| r.constraints_respected).count(),
             rows.len(),
