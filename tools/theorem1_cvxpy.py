@@ -1,14 +1,26 @@
 #!/usr/bin/env python3
-"""Independent cvxpy + Clarabel implementation of the Theorem 1 LMI synthesis of docs/theorem1.md.
+"""Independent cvxpy implementation of the Theorem 1 LMI synthesis of docs/theorem1.md, solved with Clarabel
+(default) or SDPA (`--solver sdpa`).
 
 Every matrix is built here from the physical parameters (paper (2)-(3), corrected driver model (4)-(7),
 8-rule T-S polytope, constraints (24), scaled coordinates), so the figures can be compared with the Rust
-implementation in control/ to about 1e-4 relative.
+implementation in control/ (control/tests/cvxpy_reference.rs says to what precision).
 
-Subcommands (each prints one JSON object on stdout):
+Subcommands (each prints one JSON object on stdout; gamma, capacity and synth take --solver):
   gamma    --problem F --tau1 T --wind N [--jerk J] [--speed-change S] [--gains]
   capacity --problem F --tau1 T [--jerk J] [--speed-change S] [--column wind|jerk|speed-change --wind N]
   synth    --problem F
+  problem  --problem F      (the problem as read, defaults filled in)
+
+Solvers: Clarabel, the interior-point method the Rust synthesis uses too (here through cvxpy, on this
+script's unreduced problem), and SDPA (a primal-dual interior-point method for semidefinite programs
+of another lineage: HKM search direction, Mehrotra predictor-corrector, its own standard form). Each
+result carries the solver's own dual value (`gammaDualValue`, `capacityDualValue`): by weak duality a
+bound on the optimum (from below for gamma, from above for a capacity) as far as the solver's dual point
+is feasible, which the solver's residual (`solverResidual`) measures only in part; the verified primal
+value bounds it from the other side. On the curve design Clarabel stops 2.5 % above the optimum with
+`Solved` and a dual value that SDPA's verified primal point undercuts; SDPA brackets the optimum to
+about 4e-5 (docs/theorem1.md, "The cvxpy reference on the curve design").
 
 Curves (docs/theorem1.md, "Curves"): with design.lateralAccelMaxMps2 > 0 the input bound of (17) is the
 feedback's budget, the rows of (24) are shrunk by the cornering equilibrium's share, and the lateral-jerk
@@ -25,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import ctypes
 import json
 import math
 import os
@@ -35,6 +48,7 @@ import time
 import numpy as np
 
 import cvxpy as cp
+import sdpap
 from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import CLARABEL as _CvxpyClarabel
 
 NX = 6
@@ -86,7 +100,7 @@ DEFAULTS = {
             "heading_error_rad": 0.087,
             "steering_rate_rad_s": 0.1047,
         },
-        "tau_1_candidates": [0.25, 0.5, 1.0, 2.0],
+        "tau_1_candidates": [0.3, 0.5, 0.8],
         "lmi_margin": 1e-6,
         "state_scaling": [0.5, 0.51, 0.087, 1.75, 0.02, 0.1047],
         "weighting": {"omega_1": 0.38, "omega_2": -2.0, "omega_3": 0.5, "mu_min": 0.25},
@@ -109,6 +123,11 @@ def camel(snake: str) -> str:
         else:
             out.append(ch)
     return "".join(out)
+
+
+def camel_keys(d: dict) -> dict:
+    """`d` with every key in camelCase, recursively (the serde form of params.rs)."""
+    return {camel(k): camel_keys(v) if isinstance(v, dict) else v for k, v in d.items()}
 
 
 def _merge(defaults: dict, given: dict | None, where: str) -> dict:
@@ -316,18 +335,68 @@ class Model:
 # The conic problem in scaled coordinates.
 # ---------------------------------------------------------------------------------------------------------
 
-_LAST_CLARABEL = {}
+# The solver's own account of its last solve (cvxpy maps several statuses to one name and keeps no dual
+# objective): status, iterations, primal and dual objective of the minimisation cvxpy hands it, and the
+# larger of its primal and dual residuals as it measures them (Clarabel: relative, of its scaled problem;
+# SDPA: absolute infinity norms, the dual one of `c - A'y` only). A value that is not finite is None.
+_LAST_SOLVE = {}
 _orig_invert = _CvxpyClarabel.invert
 
 
+def _finite(*values) -> float | None:
+    """The largest of `values` if every one is a finite number, else None."""
+    try:
+        xs = [float(v) for v in values]
+    except (TypeError, ValueError):
+        return None
+    return max(xs) if all(math.isfinite(x) for x in xs) else None
+
+
 def _recording_invert(self, solution, inverse_data):
-    # Keep Clarabel's own status (cvxpy maps several of them to one name).
-    _LAST_CLARABEL["status"] = str(solution.status)
-    _LAST_CLARABEL["iterations"] = int(solution.iterations)
+    _LAST_SOLVE.update({"status": str(solution.status), "iterations": int(solution.iterations),
+                        "primal": _finite(solution.obj_val), "dual": _finite(solution.obj_val_dual),
+                        "residual": _finite(solution.r_prim, solution.r_dual)})
     return _orig_invert(self, solution, inverse_data)
 
 
+class _StdoutToStderr:
+    """File descriptor 1 (and Python's sys.stdout) sent to stderr while SDPA runs: its C++ core and
+    sdpap's Python code print to stdout, which carries this script's one JSON object."""
+
+    def __enter__(self):
+        sys.stdout.flush()
+        self.saved = os.dup(1)
+        os.dup2(2, 1)
+        self.py = sys.stdout
+        sys.stdout = sys.stderr
+        return self
+
+    def __exit__(self, *exc):
+        sys.stdout.flush()
+        ctypes.CDLL(None).fflush(None)  # C stdio buffers, before fd 1 points back at stdout
+        sys.stdout = self.py
+        os.dup2(self.saved, 1)
+        os.close(self.saved)
+        return False
+
+
 _CvxpyClarabel.invert = _recording_invert
+_orig_sdpa_solve = sdpap.solve
+
+
+def _recording_sdpa_solve(*args, **kwargs):
+    with _StdoutToStderr():
+        out = _orig_sdpa_solve(*args, **kwargs)
+    if out is None:  # sdpap refused the data
+        raise cp.error.SolverError("sdpap.solve returned nothing")
+    info, sdpainfo = out[2], out[4]
+    _LAST_SOLVE.update({"status": str(info.get("phasevalue")), "iterations": sdpainfo.get("iteration"),
+                        "primal": _finite(info.get("primalObj")), "dual": _finite(info.get("dualObj")),
+                        "residual": _finite(info.get("primalError"), info.get("dualError"))})
+    return out
+
+
+sdpap.solve = _recording_sdpa_solve
 
 
 def _z(r, c):
@@ -365,7 +434,13 @@ def columns(model: "Model", wind: float, jerk: float, speed: float) -> list:
             for t in range(nt)]
 
 
-SOLVER_OPTS: dict = {}  # extra Clarabel settings (--solver-opt); empty = Clarabel's defaults
+SOLVERS = {"clarabel": cp.CLARABEL, "sdpa": cp.SDPA}
+SOLVER = "clarabel"  # --solver
+# SDPA's own threads: one (sdpap's default is every core; the tests run solves side by side). The OpenBLAS
+# bundled with sdpa-python keeps its own setting (OPENBLAS_NUM_THREADS).
+SOLVER_DEFAULTS = {"clarabel": {}, "sdpa": {"numThreads": 1}}
+SOLVER_OPTS: dict = {}  # extra solver settings (--solver-opt); empty = the solver's defaults
+SDPA_INTEGER_OPTIONS = {"maxIteration", "numThreads", "mpfPrecision"}
 
 
 def solve(model: Model, tau1: float, mode: str, wind: float | None = None, jerk: float = 0.0,
@@ -444,10 +519,11 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None, jerk:
     obj = cp.Minimize(gamma) if mode == "gamma" else cp.Maximize(phi)
     prob = cp.Problem(obj, cons)
     build = time.perf_counter() - t0
-    _LAST_CLARABEL.clear()
+    _LAST_SOLVE.clear()
     t1 = time.perf_counter()
+    opts = dict(SOLVER_DEFAULTS[SOLVER], **SOLVER_OPTS)
     try:
-        prob.solve(solver=cp.CLARABEL, **SOLVER_OPTS)
+        prob.solve(solver=SOLVERS[SOLVER], **opts)
     except cp.error.SolverError as exc:
         print(f"warning: solver error: {exc}", file=sys.stderr)
     wall = time.perf_counter() - t1
@@ -456,8 +532,10 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None, jerk:
     comp = float(getattr(prob, "compilation_time", 0.0) or 0.0)
     out = {
         "status": prob.status if prob.status is not None else "solver_error",
-        "clarabelStatus": _LAST_CLARABEL.get("status"),
-        "iterations": _LAST_CLARABEL.get("iterations"),
+        "solverStatus": _LAST_SOLVE.get("status"),
+        "clarabelStatus": _LAST_SOLVE.get("status") if SOLVER == "clarabel" else None,
+        "iterations": _LAST_SOLVE.get("iterations"),
+        "solverResidual": _LAST_SOLVE.get("residual"),
         "tau1": tau1,
         "setupSeconds": build + comp,
         "solveSeconds": solve_s,
@@ -480,10 +558,16 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None, jerk:
         "X33": [X33[j].value for j in range(R_RULES)],
         "t": [float(x) for x in t.value],
     }
+    # The solver's dual value, in the units of the result: a bound on the optimum by weak duality as far
+    # as its dual point is feasible, from below for gamma, from above for a capacity (cvxpy minimises
+    # -phi). Not trusted: the caller compares it with verified primal points.
+    dual = _LAST_SOLVE.get("dual")
     if mode == "gamma":
         cert["gamma"] = float(gamma.value[0, 0])
+        out["gammaDualValue"] = dual
     else:
         cert["f"] = ref * float(phi.value[0, 0])
+        out["capacityDualValue"] = None if dual is None else -ref * dual
     out["_cert"] = cert
     return out
 
@@ -741,7 +825,7 @@ def run_synth(model: Model, p: dict) -> tuple[dict, int]:
         # A capacity that fails verification is not used (docs/theorem1.md, "Verification").
         cap = c["windCapacityN"] if c.get("verified") else None
         rows.append({"tau1": tau1, "windCapacityN": cap, "capacityStatus": c["status"],
-                     "capacityClarabelStatus": c["clarabelStatus"], "capacityTau2": c["tau2"],
+                     "capacitySolverStatus": c["solverStatus"], "capacityTau2": c["tau2"],
                      "unverifiedWindCapacityN": c["windCapacityN"], "capacityVerified": c.get("verified", False),
                      "capacityVerifyWorst": c.get("verifyWorst"), "capacityVerifyWorstLmi": c.get("verifyWorstLmi"),
                      "capacitySolveSeconds": c["solveSeconds"]})
@@ -755,10 +839,10 @@ def run_synth(model: Model, p: dict) -> tuple[dict, int]:
         best = max(rows, key=lambda r: r["windCapacityN"] or 0.0)
         g = run_gamma(model, best["tau1"], f)
         solved += 1
-        best.update({"gamma": g["gamma"], "gammaStatus": g["status"], "clarabelStatus": g["clarabelStatus"],
+        best.update({"gamma": g["gamma"], "gammaStatus": g["status"], "solverStatus": g["solverStatus"],
                      "verifyWorst": g.get("verifyWorst"), "verified": g.get("verified", False)})
         out["error"] = (f"wind bound {f} N is not below the wind capacity {f_star} N; "
-                        f"gamma problem at tau1={best['tau1']}: {g['clarabelStatus']}")
+                        f"gamma problem at tau1={best['tau1']}: {g['solverStatus']}")
         code = 1
     else:
         for r in rows:
@@ -782,6 +866,16 @@ def run_synth(model: Model, p: dict) -> tuple[dict, int]:
 
 
 def solver_settings() -> dict:
+    if SOLVER == "sdpa":
+        from importlib.metadata import version
+
+        from sdpap.param import param
+
+        keys = ["maxIteration", "epsilonStar", "epsilonDash", "lambdaStar", "numThreads"]
+        with _StdoutToStderr():  # param() prints its complaints about a mistyped option
+            s = param(dict(SOLVER_DEFAULTS["sdpa"], **SOLVER_OPTS))
+        return {"solver": "SDPA (sdpa-python " + version("sdpa-python") + ")", "cvxpy": cp.__version__,
+                "sdpaSettings": {k: s[k] for k in keys}, "solverOverrides": dict(SOLVER_OPTS)}
     import clarabel
 
     s = clarabel.DefaultSettings()
@@ -791,10 +885,11 @@ def solver_settings() -> dict:
         setattr(s, k, v)
     return {"solver": "CLARABEL " + clarabel.__version__, "cvxpy": cp.__version__,
             "clarabelSettings": {camel(k): getattr(s, k) for k in keys},
-            "clarabelOverrides": {camel(k): v for k, v in SOLVER_OPTS.items()}}
+            "solverOverrides": {camel(k): v for k, v in SOLVER_OPTS.items()}}
 
 
 def main(argv=None) -> int:
+    global SOLVER
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
     g = sub.add_parser("gamma", help="gamma synthesis at one tau_1 and wind bound")
@@ -812,23 +907,34 @@ def main(argv=None) -> int:
         sp.add_argument("--jerk", type=float, default=0.0, help="lateral jerk bound, m/s^3 (curves)")
         sp.add_argument("--speed-change", type=float, default=0.0,
                         help="speed-change bound |dv_x/dt a_y|, m^2/s^4 (curves)")
+    pr = sub.add_parser("problem", help="print the problem as this script reads it (defaults filled in)")
+    pr.add_argument("--problem", required=True)
     vg = sub.add_parser("verify-gain-set", help="verify a dsas gain set's certificate with this model")
     vg.add_argument("--gain-set", required=True, help="the JSON of `dsas synth --json`")
     s = sub.add_parser("synth", help="whole tau_1 / wind-bound search")
     s.add_argument("--problem", required=True)
     for sp in (g, c, s):
+        sp.add_argument("--solver", choices=sorted(SOLVERS), default="clarabel",
+                        help="the conic solver (default: clarabel, as the Rust synthesis)")
         sp.add_argument("--solver-opt", action="append", default=[], metavar="KEY=VALUE",
-                        help="diagnostics only: override a Clarabel setting (e.g. tol_feas=1e-10); "
-                             "default: Clarabel's own defaults")
+                        help="override a setting of the solver (e.g. tol_feas=1e-10 for Clarabel, "
+                             "epsilonStar=1e-9 for SDPA); default: the solver's own defaults")
     a = ap.parse_args(argv)
+    if a.cmd == "problem":
+        json.dump(camel_keys(load_problem(a.problem)), sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+        return 0
     if a.cmd == "verify-gain-set":
         out = run_verify_gain_set(a.gain_set)
-        json.dump(out, sys.stdout)
+        json.dump(out, sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
         return 0 if out["verified"] else 1
+    SOLVER = a.solver
     for kv in a.solver_opt:
         k, _, v = kv.partition("=")
         SOLVER_OPTS[k] = json.loads(v) if v not in ("True", "False") else v == "True"
+        if SOLVER == "sdpa" and type(SOLVER_OPTS[k]) is int and k not in SDPA_INTEGER_OPTIONS:
+            SOLVER_OPTS[k] = float(SOLVER_OPTS[k])  # sdpap ignores an int where it expects a float
 
     p = load_problem(a.problem)
     model = Model(p)
@@ -841,7 +947,7 @@ def main(argv=None) -> int:
         out, code = run_synth(model, p)
     out.update(solver_settings())
     out["lmiMargin"] = model.eps
-    json.dump(out, sys.stdout)
+    json.dump(out, sys.stdout, allow_nan=False)
     sys.stdout.write("\n")
     return code
 

@@ -1,7 +1,12 @@
-//! The Rust synthesis against the independent cvxpy + Clarabel implementation (`tools/theorem1_cvxpy.py`):
-//! gamma within the default solver tolerance of the full problem's optimum (the reference solved tight),
-//! and the same wind capacity (relative 1e-4), on the default design, a curve design (the budget split,
-//! the shrunk constraints, the jerk and speed-change channels) and two others.
+//! The Rust synthesis against the independent cvxpy implementation (`tools/theorem1_cvxpy.py`), on the
+//! default design, a curve design (the budget split, the shrunk constraints, the jerk and speed-change
+//! channels) and two others:
+//! - the script's problem solved by Clarabel at its defaults (the solver Rust uses) gives a certificate
+//!   the script's own verification accepts;
+//! - the same problem solved by SDPA brackets the optimum: its verified primal value from above, its dual
+//!   value from below. Rust's verified gamma is not below SDPA's dual value and at most
+//!   `DEFAULT_TOLERANCE_GAP` above it;
+//! - the wind capacity equals SDPA's (relative 1e-4) and does not exceed SDPA's dual bound.
 //!
 //! Needs the Python environment that `make deps` creates (`.venv` at the workspace root, or `DSAS_PYTHON`).
 
@@ -29,12 +34,23 @@ fn python() -> PathBuf {
     p
 }
 
+/// The cvxpy script, to be given its arguments.
+fn script() -> Command {
+    let mut c = Command::new(python());
+    c.arg(root().join("tools/theorem1_cvxpy.py"));
+    c
+}
+
 fn reference(args: &[&str], problem: &Problem) -> serde_json::Value {
+    reference_of_file(args, &serde_json::to_string(problem).unwrap())
+}
+
+/// The script's JSON answer to `args` with a problem file holding `problem_json`.
+fn reference_of_file(args: &[&str], problem_json: &str) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("problem.json");
-    std::fs::write(&file, serde_json::to_string(problem).unwrap()).unwrap();
-    let out = Command::new(python())
-        .arg(root().join("tools/theorem1_cvxpy.py"))
+    std::fs::write(&file, problem_json).unwrap();
+    let out = script()
         .args(args)
         .arg("--problem")
         .arg(&file)
@@ -48,20 +64,60 @@ fn reference(args: &[&str], problem: &Problem) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("reference prints one JSON object")
 }
 
-/// Clarabel settings of the tight reference solve: the optimum of the full problem to about 1e-8.
-const TIGHT: [&str; 6] = [
+/// SDPA settings of the optimum reference: its two stopping tolerances (relative duality gap, feasibility)
+/// at 1e-8 instead of 1e-7. Measured brackets (dual to primal value): default design 3.2e-6, curves
+/// 4.1e-5, heavier 1.2e-4, lighter 1.0e-5.
+const SDPA: [&str; 6] = [
+    "--solver",
+    "sdpa",
     "--solver-opt",
-    "tol_feas=1e-10",
+    "epsilonStar=1e-8",
     "--solver-opt",
-    "tol_gap_rel=1e-10",
-    "--solver-opt",
-    "tol_gap_abs=1e-10",
+    "epsilonDash=1e-8",
 ];
-/// How far above the optimum a gamma of Clarabel at its default tolerances may stop (relative). Measured
-/// on the heavier design: Rust 8.0121e-3, cvxpy at the defaults 8.0111e-3, cvxpy tight 8.0055e-3 (Rust
-/// +8.2e-4, cvxpy +7.1e-4): the two default-tolerance solves differ by 1.2e-4 on this machine although
-/// both stop within 1e-3 of the optimum.
+/// The widest SDPA bracket accepted (relative): a wider one does not locate the optimum.
+const BRACKET: f64 = 5e-4;
+/// How far above the optimum (SDPA's dual value) a gamma of Clarabel at its default tolerances may stop
+/// (relative). Measured 2026-12-24 against SDPA: Rust +1.3e-4 (default design), +1.4e-4 (curves),
+/// +1.24e-3 (heavier), +3.6e-4 (lighter). Clarabel stops above the optimum on these problems with a dual
+/// value equal to its primal one, which SDPA's verified primal points undercut on every design; so a
+/// Clarabel solve tightened (1e-10 tolerances) is no reference of the optimum: on the heavier design it
+/// gave 8.0055e-3, SDPA 8.0031e-3 verified.
 const DEFAULT_TOLERANCE_GAP: f64 = 2e-3;
+/// Relative slack below SDPA's dual value (above it for a capacity). An empirical margin, not a rigorous
+/// bound: weak duality bounds the optimum by the dual value only to about the dual residual (1e-8 to
+/// 1.5e-7 absolute as SDPA measures it) times the size of the primal point, and the dual point's cone
+/// membership is SDPA's own claim. What makes the comparison meaningful is that every verified point lies
+/// above the dual value and SDPA's own primal point within `BRACKET` of it.
+const DUAL_SLACK: f64 = 1e-6;
+/// The margin every SDPA point must keep on every LMI, as a share of the problem's `eps`. The verification
+/// accepts `eps / 2`, but the dual value bounds the problem with margin `eps`: a point at `eps / 2` could
+/// lie below that problem's optimum. SDPA's points keep 0.9999 `eps` or more (measured).
+const SDPA_MARGIN_SHARE: f64 = 0.99;
+/// SDPA's phases whose dual value means something: a dual point it found feasible.
+const SDPA_DUAL_FEASIBLE: [&str; 3] = ["pdOPT", "pdFEAS", "dFEAS"];
+
+/// The SDPA result `r` of `what` is usable: verified, keeping its margins, with a feasible dual point.
+fn check_sdpa(name: &str, what: &str, r: &serde_json::Value) {
+    assert_eq!(r["verified"], true, "{name}: the SDPA {what}: {r}");
+    let worst = r["verifyWorst"].as_f64().unwrap_or(f64::NAN);
+    let eps = r["lmiMargin"].as_f64().unwrap_or(f64::NAN);
+    assert!(
+        worst >= SDPA_MARGIN_SHARE * eps,
+        "{name}: the SDPA {what} keeps a margin of {worst:e} only: {r}"
+    );
+    let phase = r["solverStatus"].as_str().unwrap_or("");
+    assert!(
+        SDPA_DUAL_FEASIBLE.contains(&phase),
+        "{name}: the SDPA {what} ended in phase {phase:?}: {r}"
+    );
+}
+
+fn number(name: &str, r: &serde_json::Value, key: &str) -> f64 {
+    r[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{name}: no number {key} in {r}"))
+}
 
 fn compare(name: &str, problem: Problem) {
     let g = synthesize(&problem).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -85,23 +141,36 @@ fn compare(name: &str, problem: Problem) {
         r["verified"], true,
         "{name}: the reference's own check failed: {r}"
     );
-    let gamma_py = r["gamma"].as_f64().unwrap();
-    let tight: Vec<&str> = args.iter().copied().chain(TIGHT).collect();
-    let t = reference(&tight, &problem);
-    assert_eq!(t["verified"], true, "{name}: the tight reference: {t}");
-    let gamma_opt = t["gamma"].as_f64().unwrap();
-    let rel = (g.gamma - gamma_py).abs() / gamma_py;
-    let above = (g.gamma - gamma_opt) / gamma_opt;
+    let gamma_clarabel = r["gamma"].as_f64().unwrap();
+    let sdpa: Vec<&str> = args.iter().copied().chain(SDPA).collect();
+    let t = reference(&sdpa, &problem);
+    check_sdpa(name, "gamma", &t);
+    let upper = number(name, &t, "gamma");
+    let lower = number(name, &t, "gammaDualValue");
+    let bracket = (upper - lower) / lower;
     println!(
-        "{name}: tau_1 {tau}, wind {wind} N: gamma rust {:.7e}, cvxpy {gamma_py:.7e} (rel {rel:.2e}), \
-         cvxpy tight {gamma_opt:.7e} (rust above it by {above:.2e})",
-        g.gamma
+        "{name}: tau_1 {tau}, wind {wind} N: gamma rust {:.7e}; cvxpy Clarabel {gamma_clarabel:.7e} \
+         (rust {:+.2e}); cvxpy SDPA in [{lower:.7e}, {upper:.7e}] (bracket {bracket:.1e}, rust {:+.2e} \
+         above its dual value)",
+        g.gamma,
+        (g.gamma - gamma_clarabel) / gamma_clarabel,
+        (g.gamma - lower) / lower
     );
-    // Rust's gamma is verified feasible, so not below the optimum (beyond the tight solve's own
-    // tolerance), and it stops no further above it than Clarabel's default tolerances allow.
     assert!(
-        (-1e-6..=DEFAULT_TOLERANCE_GAP).contains(&above),
-        "{name}: gamma {:.7e} vs the optimum {gamma_opt:.7e}: {above:.2e}",
+        (0.0..=BRACKET).contains(&bracket),
+        "{name}: SDPA's bracket [{lower:.7e}, {upper:.7e}] does not locate the optimum"
+    );
+    // Both gammas are verified points (their margins about eps, as SDPA's), so neither should be below
+    // the optimum, nor below SDPA's dual value (to `DUAL_SLACK`).
+    for (who, gamma) in [("rust", g.gamma), ("cvxpy Clarabel", gamma_clarabel)] {
+        assert!(
+            gamma >= lower * (1.0 - DUAL_SLACK),
+            "{name}: {who}'s verified gamma {gamma:.7e} is below SDPA's dual value {lower:.7e}"
+        );
+    }
+    assert!(
+        (g.gamma - lower) / lower <= DEFAULT_TOLERANCE_GAP,
+        "{name}: gamma {:.7e} vs the optimum in [{lower:.7e}, {upper:.7e}]",
         g.gamma
     );
 
@@ -117,10 +186,14 @@ fn compare(name: &str, problem: Problem) {
             &jerk,
             "--speed-change",
             &speed,
+            "--solver",
+            "sdpa",
         ],
         &problem,
     );
-    let cap_py = c["windCapacityN"].as_f64().unwrap();
+    check_sdpa(name, "capacity", &c);
+    let cap_py = number(name, &c, "windCapacityN");
+    let cap_upper = number(name, &c, "capacityDualValue");
     let cap_rs = g
         .solver
         .trials
@@ -129,8 +202,24 @@ fn compare(name: &str, problem: Problem) {
         .unwrap()
         .wind_capacity_n;
     let rel = (cap_rs - cap_py).abs() / cap_py;
-    println!("{name}: capacity rust {cap_rs:.4} N cvxpy {cap_py:.4} N rel {rel:.2e}");
+    println!(
+        "{name}: capacity rust {cap_rs:.6} N, cvxpy SDPA {cap_py:.6} N (rel {rel:.2e}), SDPA's dual \
+         value {cap_upper:.6} N"
+    );
     assert!(rel <= 1e-4, "{name}: wind capacity differs by {rel:.2e}");
+    // Rust's capacity is verified (a feasible bound), so not above the maximum, nor SDPA's dual value.
+    assert!(
+        cap_rs <= cap_upper * (1.0 + DUAL_SLACK),
+        "{name}: capacity {cap_rs} N is above SDPA's dual value {cap_upper} N"
+    );
+}
+
+/// The script fills every key a problem file leaves out with the default of params.rs: read from `{}`, its
+/// problem is `Problem::default()` (it was not: its `tau_1` candidates had stayed {0.25, 0.5, 1, 2}).
+#[test]
+fn the_script_reads_the_rust_defaults() {
+    let read = reference_of_file(&["problem"], "{}");
+    assert_eq!(read, serde_json::to_value(Problem::default()).unwrap());
 }
 
 #[test]
@@ -141,8 +230,7 @@ fn default_design_matches_cvxpy() {
 /// The curve design's certificate, synthesised here, passes the cvxpy script's own verification (its
 /// own model built from the physical equations, the equilibrium solved numerically, its own channel
 /// bases, every LMI of the full problem re-assembled at every vertex of the speed triangle), and a
-/// certificate spoiled on purpose (`X` doubled) does not. This is the independent check of the curve
-/// certificate while the two solvers' optima disagree (below).
+/// certificate spoiled on purpose (`X` doubled) does not.
 #[test]
 fn the_curve_certificate_passes_the_independent_verification() {
     let mut p = Problem::default();
@@ -154,8 +242,7 @@ fn the_curve_certificate_passes_the_independent_verification() {
     let check = |g: &dsas_control::GainSet| {
         let file = dir.path().join("gain-set.json");
         std::fs::write(&file, serde_json::to_string(g).unwrap()).unwrap();
-        let out = Command::new(python())
-            .arg(root().join("tools/theorem1_cvxpy.py"))
+        let out = script()
             .args(["verify-gain-set", "--gain-set"])
             .arg(&file)
             .output()
@@ -180,24 +267,12 @@ fn the_curve_certificate_passes_the_independent_verification() {
 }
 
 /// The curve design: the budget split, the shrunk constraints, the jerk and speed-change channels.
-/// Ignored: the two formulations disagree (measured 2026-12-16 at tau_1 = 0.5: wind capacity Rust
-/// 75.234 N, cvxpy 74.927 N (AlmostSolved); gamma at 35.74 N and 0.0467 m/s^3 Rust 1.9402e-2, cvxpy
-/// 1.9884e-2, cvxpy tight 1.9870e-2). The Rust certificate passes the script's verification
-/// (`the_curve_certificate_passes_the_independent_verification`), so the script's solver stops short of
-/// the optimum of its full problem on this design (AlmostSolved); not resolved. Run it with `--ignored`.
-/// Measured 2026-12-24: the Rust point satisfies every constraint of the script's gamma problem as cvxpy
-/// itself evaluates them (`Constraint::violation()` 0 for all, the objective there 1.9402e-2), yet
-/// Clarabel through cvxpy reports `Solved` at 1.9884e-2; with the objective scaled by 100 it stops at
-/// 1.9420e-2, by 1e4 at 1.9386e-2 with a point that fails the script's verification (-1.4e-5), and
-/// feasibility problems at gamma <= 0.99, 0.999, 0.9999 of Rust's come back `AlmostSolved` or `Solved`
-/// alike: the full, unreduced problem is solved unreliably on this instance, so it cannot confirm the
-/// optimum to 1e-4 either way. Tried later that day (gamma problem at the Rust bounds): Clarabel with
-/// `equilibrate_enable=false` 1.9931e-2, `equilibrate_max_iter=100` 1.9881e-2, `presolve_enable=false`
-/// 1.9884e-2, `static_regularization_constant=1e-10` NumericalError; SCS at eps 1e-9 (200 000
-/// iterations, 301 s) `optimal_inaccurate` at 9.1e-5, failing the script's verification. The conic data
-/// cvxpy hands Clarabel: 15 374 x 257, |A| in [0.29, 2 477], column norms up to 2.7e4.
+/// Clarabel through cvxpy stops 2.5 % above the optimum on the script's full problem (1.9884e-2, status
+/// `Solved`, its dual value equal to its primal one; tightened, 1.9870e-2), SDPA brackets it in
+/// [1.93993e-2, 1.94001e-2] with a verified primal point, and Rust's 1.94021e-2 is 1.4e-4 above the
+/// bracket's dual end (measured 2026-12-24). The capacity: Rust 75.234241 N, SDPA 75.234241 N (Clarabel
+/// through cvxpy 74.927 N, `AlmostSolved`).
 #[test]
-#[ignore = "the cvxpy solve stops 2.4 % above a certificate its own verification accepts: open, see the doc comment"]
 fn curve_design_matches_cvxpy() {
     let mut p = Problem::default();
     p.design.lateral_accel_max_mps2 = 1.25;
