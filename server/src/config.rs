@@ -75,6 +75,8 @@ pub mod defaults {
     pub const PEER_TIMEOUT_MS: u64 = 500;
     /// `--peer-copies`.
     pub const PEER_COPIES: usize = 1;
+    /// `--peer-fills`.
+    pub const PEER_FILLS: usize = 16;
 }
 
 /// `--log-format`.
@@ -228,6 +230,12 @@ pub struct Config {
     /// the gain set outlives this replica; 0: none.
     #[arg(long, env = "DSAS_PEER_COPIES", default_value_t = defaults::PEER_COPIES)]
     pub peer_copies: usize,
+
+    /// How many gain sets may be filled from peers at once (each fill asks every peer); a further miss
+    /// waits for one up to four peer timeouts, then is answered as a miss without asking (counted in
+    /// dsas_peer_fills_shed_total).
+    #[arg(long, env = "DSAS_PEER_FILLS", default_value_t = defaults::PEER_FILLS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=4096))]
+    pub peer_fills: usize,
 }
 
 impl Default for Config {
@@ -262,6 +270,7 @@ impl Default for Config {
             peer_self: None,
             peer_timeout_ms: defaults::PEER_TIMEOUT_MS,
             peer_copies: defaults::PEER_COPIES,
+            peer_fills: defaults::PEER_FILLS,
         }
     }
 }
@@ -386,6 +395,7 @@ impl fmt::Debug for Config {
             .field("peer_self", &self.peer_self)
             .field("peer_timeout_ms", &self.peer_timeout_ms)
             .field("peer_copies", &self.peer_copies)
+            .field("peer_fills", &self.peer_fills)
             .finish()
     }
 }
@@ -505,6 +515,17 @@ mod tests {
             Cli::try_parse_from(["dsas-server", "--auth-token", "x", "--auth-token-file", f])
                 .is_err()
         );
+    }
+
+    #[test]
+    fn peer_fills_is_bounded_and_its_error_names_the_flag() {
+        let parse = |v: &str| Cli::try_parse_from(["dsas-server", &format!("--peer-fills={v}")]);
+        assert_eq!(parse("1").unwrap().config.peer_fills, 1);
+        assert_eq!(parse("4096").unwrap().config.peer_fills, 4096);
+        for bad in ["0", "4097", "-1", "many"] {
+            let e = parse(bad).unwrap_err().to_string();
+            assert!(e.contains("--peer-fills"), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -14,11 +14,11 @@ use dsas_proto::gain_set_id;
 use dsas_proto::v1 as pb;
 use prost::Message;
 use tokio::sync::{watch, Semaphore};
-use tracing::{info, warn};
+use tracing::{debug, info, warn};
 
 use crate::error::ServiceError;
 use crate::metrics::Metrics;
-use crate::peers::Peers;
+use crate::peers::{Fetched, Peers};
 use crate::routing;
 
 /// Where the gain store is.
@@ -495,10 +495,19 @@ impl Core {
     async fn fill_once(self: Arc<Self>, id: GainSetId) -> Option<Arc<pb::GainSet>> {
         let peers = self.peers.as_ref()?;
         let t0 = Instant::now();
-        let Some((g, from)) = peers.fetch(id, &self.metrics).await else {
-            self.metrics.peer_fill_misses.inc();
-            info!(gain_set_id = %id, "no peer has the gain set");
-            return None;
+        let (g, from) = match peers.fetch(id, &self.metrics).await {
+            Fetched::Found(g, from) => (*g, from),
+            Fetched::Missing => {
+                self.metrics.peer_fill_misses.inc();
+                info!(gain_set_id = %id, "no peer has the gain set");
+                return None;
+            }
+            Fetched::Shed => {
+                // Counted, logged at debug only: under a flood of unknown ids this is every request.
+                self.metrics.peer_fills_shed.inc();
+                debug!(gain_set_id = %id, "peer fill shed: every --peer-fills slot busy");
+                return None;
+            }
         };
         let store = match self.store().await {
             Ok(s) => s,

@@ -206,7 +206,8 @@ async fn serve_announced(
         config.peer_copies,
         token.as_deref(),
     )
-    .map_err(ServerError::Config)?;
+    .map_err(ServerError::Config)?
+    .map(|p| p.with_fill_limit(config.peer_fills));
     let core = Core::with_peers(
         store_rx,
         config.max_concurrent_syntheses(),

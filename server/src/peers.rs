@@ -14,6 +14,11 @@
 //! the new gain set with a plain `GetGainSet`: each misses, fills it from its peers as above (checked
 //! from the certificate) and keeps it. Every gain set is then held by `1 + copies` replicas; the new
 //! owner of a dead replica's key finds it in its store or fills it from the copy.
+//!
+//! Rated: every fill asks every peer, so a stream of misses of distinct ids (ids nobody has) would be
+//! multiplied by the number of peers. At most `--peer-fills` fills run at once; a further one waits for
+//! one of them up to [`FILL_WAIT_FACTOR`] peer timeouts and is otherwise answered as a miss without
+//! asking anyone (shed, counted). Concurrent misses of one id share one fill (`Core::fill`).
 
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
@@ -29,6 +34,7 @@ use dsas_proto::v1 as pb;
 use dsas_proto::v1::shared_control_client::SharedControlClient;
 use dsas_proto::{gain_set_id, PEER_FETCH_HEADER};
 use futures::stream::{FuturesUnordered, StreamExt};
+use tokio::sync::Semaphore;
 use tonic::codegen::http::Uri;
 use tonic::metadata::AsciiMetadataValue;
 use tonic::transport::{Channel, Endpoint};
@@ -137,6 +143,23 @@ pub struct Peers {
     copies: usize,
     auth: Option<AsciiMetadataValue>,
     channels: Mutex<HashMap<SocketAddr, Channel>>,
+    /// One permit per fill that may run at once (`--peer-fills`).
+    fill_slots: Semaphore,
+}
+
+/// How long a fill waits for one of the `--peer-fills` slots, in peer timeouts (each fill ahead of it
+/// ends within about one), before it is shed.
+pub const FILL_WAIT_FACTOR: u32 = 4;
+
+/// What a fill found.
+#[derive(Debug)]
+pub enum Fetched {
+    /// A peer's gain set that passed [`check_answer`], and that peer's address.
+    Found(Box<pb::GainSet>, SocketAddr),
+    /// No peer had it (or none could be asked, or every answer failed the check).
+    Missing,
+    /// Not asked: every fill slot stayed busy for [`FILL_WAIT_FACTOR`] peer timeouts.
+    Shed,
 }
 
 impl std::fmt::Debug for Peers {
@@ -146,6 +169,7 @@ impl std::fmt::Debug for Peers {
             .field("own", &self.own)
             .field("timeout", &self.timeout)
             .field("copies", &self.copies)
+            .field("fill_slots_free", &self.fill_slots.available_permits())
             .finish_non_exhaustive()
     }
 }
@@ -193,7 +217,14 @@ impl Peers {
             copies,
             auth,
             channels: Mutex::new(HashMap::new()),
+            fill_slots: Semaphore::new(DEFAULT_FILLS),
         }))
+    }
+
+    /// At most `fills` fills at once (`--peer-fills`; at least 1).
+    pub fn with_fill_limit(mut self, fills: usize) -> Self {
+        self.fill_slots = Semaphore::new(fills.max(1));
+        self
     }
 
     /// Every address of every peer, resolved now (all names at once, each within the peer timeout),
@@ -261,13 +292,13 @@ impl Peers {
         }
     }
 
-    /// Gain set `id` from the first peer whose answer passes [`check_answer`], with that peer's address;
-    /// `None` when no peer has it (or none could be asked).
-    pub async fn fetch(
-        &self,
-        id: GainSetId,
-        metrics: &Metrics,
-    ) -> Option<(pb::GainSet, SocketAddr)> {
+    /// Gain set `id` from the first peer whose answer passes [`check_answer`], once a fill slot is free
+    /// (see the module's "Rated").
+    pub async fn fetch(&self, id: GainSetId, metrics: &Metrics) -> Fetched {
+        let wait = self.timeout.saturating_mul(FILL_WAIT_FACTOR);
+        let Ok(Ok(_slot)) = tokio::time::timeout(wait, self.fill_slots.acquire()).await else {
+            return Fetched::Shed;
+        };
         let addrs = self.addresses().await;
         let mut replies: FuturesUnordered<_> = addrs
             .iter()
@@ -284,7 +315,7 @@ impl Peers {
                         .await
                         .unwrap_or_else(|e| Err(format!("check failed: {e}")));
                     match checked {
-                        Ok(g) => return Some((g, addr)),
+                        Ok(g) => return Fetched::Found(Box::new(g), addr),
                         Err(why) => {
                             metrics.peer_fill_rejected.inc();
                             warn!(peer = %addr, gain_set_id = %id, reason = %why, "peer's answer rejected");
@@ -293,7 +324,7 @@ impl Peers {
                 }
             }
         }
-        None
+        Fetched::Missing
     }
 
     /// Ask `--peer-copies` peers (the highest-ranked for `id`) to fill the new gain set `id`; returns how
@@ -333,6 +364,9 @@ impl Peers {
         held
     }
 }
+
+/// `--peer-fills` unless set.
+pub const DEFAULT_FILLS: usize = crate::config::defaults::PEER_FILLS;
 
 /// A copy's time, in peer timeouts: the peer's own fill (its peers, within one timeout each), its check
 /// and its store.

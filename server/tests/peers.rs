@@ -1,7 +1,7 @@
 //! Peer fill and the routing-key header against real `dsas-server` binaries on 127.0.0.1:0: a replica
 //! with `--peers` fills a missing gain set from its peer (checked, stored, no synthesis), ignores a peer
-//! that answers a tampered gain set, copies a new synthesis to a peer; a `dsas-routing-key` that is not
-//! the call's is INVALID_ARGUMENT naming the header.
+//! that answers a tampered gain set, copies a new synthesis to a peer, asks for at most `--peer-fills`
+//! misses at a time; a `dsas-routing-key` that is not the call's is INVALID_ARGUMENT naming the header.
 
 mod common;
 
@@ -278,4 +278,64 @@ async fn a_routing_key_that_is_not_the_calls_is_invalid_argument_naming_the_head
         .into_inner();
     assert_eq!(out.next().await.unwrap().unwrap().fault, "");
     assert_eq!(server.metric("dsas_syntheses_total"), 0.0);
+}
+
+/// Misses of distinct ids nobody has (a flood of made-up ids) ask the peers for at most `--peer-fills`
+/// of them at a time: here one, against a peer that accepts connections and never answers, so each fill
+/// lasts the whole 300 ms peer timeout. The other misses wait for the slot up to four peer timeouts
+/// (1.2 s) and are then shed: NOT_FOUND without asking, counted. Without the limit all ten would ask at
+/// once (ten misses, nothing shed).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
+    let silent = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let silent_url = format!("http://{}", silent.local_addr().unwrap());
+    tokio::spawn(async move {
+        let mut held = Vec::new();
+        while let Ok((c, _)) = silent.accept().await {
+            held.push(c);
+        }
+    });
+    let tmp = temp_dir();
+    let s = start(
+        &tmp.path().join("a"),
+        Opts {
+            extra: &[
+                "--peers",
+                &silent_url,
+                "--peer-copies",
+                "0",
+                "--peer-fills",
+                "1",
+                "--peer-timeout-ms",
+                "300",
+            ],
+            ..Opts::default()
+        },
+    );
+    s.wait_serving().await;
+    let mut clients = Vec::new();
+    for _ in 0..10 {
+        clients.push(s.client().await);
+    }
+    let t0 = Instant::now();
+    let answers = futures::future::join_all(clients.into_iter().enumerate().map(
+        |(k, mut c)| async move {
+            let id = format!("{:02x}", k + 1).repeat(32);
+            c.get_gain_set(pb::GetGainSetRequest { id }).await
+        },
+    ))
+    .await;
+    let took = t0.elapsed();
+    for a in &answers {
+        assert_eq!(a.as_ref().unwrap_err().code(), Code::NotFound, "{a:?}");
+    }
+    let asked = s.metric("dsas_peer_fill_misses_total");
+    let shed = s.metric("dsas_peer_fills_shed_total");
+    eprintln!("10 misses in {took:?}: {asked} asked the peer (one at a time), {shed} shed");
+    assert_eq!(asked + shed, 10.0);
+    // One at a time, 300 ms each, within the 1.2 s wait: four or five asked (fewer on a slow machine),
+    // the rest shed.
+    assert!((1.0..=5.0).contains(&asked), "asked {asked}");
+    assert!(shed >= 5.0, "shed {shed}");
+    assert_eq!(s.metric("dsas_syntheses_total"), 0.0);
 }
