@@ -263,7 +263,7 @@ pub(crate) struct FleetArgs {
     #[arg(long)]
     pub(crate) json: bool,
     /// All clients on one StepBatch stream: the vehicles simulated in this process in parallel, one
-    /// message a step for all of them (no per-client files).
+    /// message a step for all of them (with --out, every vehicle's trace is kept until the end).
     #[arg(long)]
     pub(crate) batch: bool,
 }

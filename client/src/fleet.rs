@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::error::{ClientError, Context};
 use crate::remote::{Paced, Remote, RemoteConfig};
-use crate::run::{run_scenario, Output};
+use crate::run::{report_run, run_scenario, Output};
 use crate::scenario::{self, Options, ScenarioKind};
 use crate::sim::Controller;
 
@@ -124,11 +124,6 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
     }
     let base = scenario::build(o.scenario, &o.scenario_options)?;
     if o.batch {
-        if o.out.is_some() {
-            return Err(ClientError::usage(
-                "--out: a --batch fleet keeps no traces (run the vehicles one stream each for files)",
-            ));
-        }
         return run_batched(o, &base);
     }
     let t0 = Instant::now();
@@ -141,11 +136,7 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
         let barrier = barrier.clone();
         let results = results.clone();
         let realtime = o.realtime;
-        let out = o.out.as_ref().map(|d| Output {
-            dir: d.join(format!("client-{i:03}")),
-            trace_every: 10,
-            plots: false,
-        });
+        let out = client_output(o, i);
         let th = std::thread::Builder::new()
             .name(format!("sim-{i}"))
             .spawn(move || {
@@ -215,6 +206,15 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
     Ok(report)
 }
 
+/// Where client `i` writes its files (`--out`): `out/client-NNN/`, every 10th sample in the trace.
+fn client_output(o: &FleetOptions, i: usize) -> Option<Output> {
+    o.out.as_ref().map(|d| Output {
+        dir: d.join(format!("client-{i:03}")),
+        trace_every: 10,
+        plots: false,
+    })
+}
+
 /// The server's `dsas_syntheses_total`, when `--metrics` was given.
 fn server_syntheses(o: &FleetOptions) -> Result<Option<f64>, ClientError> {
     o.metrics_url
@@ -235,7 +235,9 @@ fn client_scenario(base: &scenario::Scenario, i: usize, vehicles: usize) -> scen
 /// message carries their samples, its answer is applied to each (in parallel). A lost stream is an
 /// outage for every vehicle of that step; it is opened again after the reconnection backoff, declaring
 /// the gain sets again (the server's stages start afresh; the client ramps each torque as after any
-/// outage). No trace is kept: each vehicle's constraint check runs on the fly.
+/// outage). Without `--out` no trace is kept (each vehicle's constraint check runs on the fly); with it,
+/// every vehicle's whole trace is kept, as a fleet of streams does, and each client's files are those of
+/// [`report_run`], as there.
 fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetReport, ClientError> {
     use rayon::prelude::*;
 
@@ -260,6 +262,16 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
         .map(|s| crate::sim::Vehicle::new(&s.config, &s.road, o.remote.url.clone()))
         .collect();
     let mut max_abs = vec![crate::report::summary::MaxAbs::default(); n];
+    let keep = o.out.is_some();
+    let mut traces: Vec<Vec<crate::sim::Sample>> = (0..n)
+        .map(|_| {
+            Vec::with_capacity(if keep {
+                vehicles[0].steps() as usize
+            } else {
+                0
+            })
+        })
+        .collect();
     let steps = vehicles[0].steps();
     let dt = base.config.dt_s;
     let mut session = crate::remote::BatchSession::new(remote, ids.clone());
@@ -294,17 +306,30 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
             .par_iter_mut()
             .zip(answers.into_par_iter())
             .zip(max_abs.par_iter_mut())
-            .for_each(|((v, a), m)| m.add(&v.advance(a)));
+            .zip(traces.par_iter_mut())
+            .for_each(|(((v, a), m), t)| {
+                let s = v.advance(a);
+                m.add(&s);
+                if keep {
+                    t.push(s);
+                }
+            });
     }
     let ended = Instant::now();
     let reconnects = session.reconnects();
     let per_client: Vec<ClientReport> = vehicles
-        .into_iter()
+        .into_par_iter()
         .zip(max_abs)
+        .zip(traces)
         .enumerate()
-        .map(|(i, (v, m))| {
+        .map(|(i, ((v, m), trace))| {
             let stats = v.finish(reconnects);
             let (g, cached, secs) = &gain_sets[i % designs];
+            let error = client_output(o, i).and_then(|out| {
+                report_run(&scns[i], g, &stats, trace, Some(&out))
+                    .err()
+                    .map(|e| e.to_string())
+            });
             ClientReport {
                 client: i,
                 gain_set_id: g.id.clone(),
@@ -316,7 +341,7 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
                 reconnects: stats.reconnects,
                 constraints_respected: m.respects(&scns[i].problem.design.constraints),
                 wall_seconds: stats.wall_seconds,
-                error: None,
+                error,
             }
         })
         .collect();
@@ -328,6 +353,14 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
     distinct.sort_unstable();
     distinct.dedup();
     let synthesised = gain_sets.iter().filter(|(_, cached, _)| !cached).count();
+    let errors: Vec<String> = per_client
+        .iter()
+        .filter_map(|c| {
+            c.error
+                .as_ref()
+                .map(|e| format!("client {}: {e}", c.client))
+        })
+        .collect();
     Ok(FleetReport {
         server: o.remote.url.clone(),
         scenario: base.name.clone(),
@@ -343,8 +376,8 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
         step_latency: round_trip,
         outage_steps: per_client.iter().map(|c| c.outage_steps).sum(),
         reconnects,
-        failed_clients: 0,
-        errors: Vec::new(),
+        failed_clients: errors.len(),
+        errors,
         batch_round_trip: Some(round_trip),
         per_client,
     })

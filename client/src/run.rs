@@ -71,12 +71,25 @@ pub fn run_scenario(
         }
     });
     pb.finish_and_clear();
-    let mut summary = summarize(scn, g, &stats, &trace);
+    report_run(scn, g, &stats, trace, out)
+}
+
+/// The summary of a finished run of `scn` (its `stats` and whole `trace`) and, with `out`, its files:
+/// what [`run_scenario`] does after simulating, also for runs simulated elsewhere (`dsas fleet --batch`).
+pub fn report_run(
+    scn: &Scenario,
+    g: &GainSet,
+    stats: &sim::RunStats,
+    trace: Vec<Sample>,
+    out: Option<&Output>,
+) -> Result<RunResult, ClientError> {
+    let steps = trace.len();
+    let mut summary = summarize(scn, g, stats, &trace);
     // On a curved road with a driver at the wheel, the same driver alone on the same road (in-process,
     // deterministic): what the assistance saves the driver on the constant-radius sections.
     if let Some(c) = summary.cornering.as_mut() {
         if scn.kind == ScenarioKind::LaneKeeping && trace.iter().any(|s| s.driver_torque != 0.0) {
-            let mut alone = Vec::with_capacity(steps as usize);
+            let mut alone = Vec::with_capacity(steps);
             sim::run(&scn.config, &scn.road, &mut sim::NoAssistance, |s| {
                 alone.push(*s)
             });

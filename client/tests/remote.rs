@@ -143,6 +143,7 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
     assert_eq!(lc["steps"], 1000);
 
     // 2. A fleet of 4 against the same server: one gain set, no new synthesis, every step answered.
+    let streams_dir = tmp.path().join("fleet-streams");
     let out = dsas(&[
         "fleet",
         "--server",
@@ -155,6 +156,8 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
         "2",
         "--metrics",
         &server.metrics_url().expect("metrics on"),
+        "--out",
+        streams_dir.to_str().unwrap(),
         "--json",
     ]);
     let f: serde_json::Value = serde_json::from_slice(&out.stdout).expect("fleet json");
@@ -168,7 +171,10 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
     assert_eq!(f["outage_steps"], 0);
     assert!(f["step_latency"]["p50_us"].as_f64().unwrap() > 0.0);
 
-    // 2b. The same fleet on one StepBatch stream: every vehicle's step answered, one message a step.
+    // 2b. The same fleet on one StepBatch stream: every vehicle's step answered, one message a step;
+    // each client's files those of the fleet of streams (the traces byte for byte, the summaries but for
+    // the wall time).
+    let batch_dir = tmp.path().join("fleet-batch");
     let out = dsas(&[
         "fleet",
         "--server",
@@ -180,6 +186,8 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
         "--duration",
         "2",
         "--batch",
+        "--out",
+        batch_dir.to_str().unwrap(),
         "--json",
     ]);
     let b: serde_json::Value = serde_json::from_slice(&out.stdout).expect("batch fleet json");
@@ -197,6 +205,21 @@ fn remote_runs_match_local_survive_a_server_kill_and_scale_to_a_fleet() {
         assert_eq!(x["gain_set_id"], y["gain_set_id"]);
         assert_eq!(x["constraints_respected"], y["constraints_respected"]);
         assert_eq!(y["steps"], 2000);
+    }
+    for i in 0..4 {
+        let client = format!("client-{i:03}/wind-gust");
+        let (a, b) = (streams_dir.join(&client), batch_dir.join(&client));
+        let trace = std::fs::read(a.join("trace.csv")).unwrap();
+        assert!(trace.len() > 1000, "{client}: a trace");
+        assert!(
+            trace == std::fs::read(b.join("trace.csv")).unwrap(),
+            "{client}: the batch fleet's trace differs from the stream's"
+        );
+        let (mut sa, mut sb) = (json(&a.join("summary.json")), json(&b.join("summary.json")));
+        for s in [&mut sa, &mut sb] {
+            s.as_object_mut().unwrap().remove("wall_seconds");
+        }
+        assert_eq!(sa, sb, "{client}: summaries");
     }
     assert_eq!(server.metric("dsas_step_batch_streams_total"), 1.0);
     assert_eq!(server.metric("dsas_syntheses_total"), 1.0);
