@@ -157,53 +157,81 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
         (Some(a), Some(b)) if b > a => (b - a).as_secs_f64(),
         _ => 0.0,
     };
-    let mut ids: Vec<&str> = done.iter().map(|d| d.report.gain_set_id.as_str()).collect();
-    ids.retain(|s| !s.is_empty());
-    ids.sort_unstable();
-    ids.dedup();
-    let mut synthesised: Vec<&str> = done
-        .iter()
-        .filter(|d| !d.report.cached && !d.report.gain_set_id.is_empty())
-        .map(|d| d.report.gain_set_id.as_str())
-        .collect();
-    synthesised.sort_unstable();
-    synthesised.dedup();
-    let steps_total: u64 = done.iter().map(|d| d.report.steps).sum();
-    let errors: Vec<String> = done
-        .iter()
-        .filter_map(|d| {
-            d.report
-                .error
-                .as_ref()
-                .map(|e| format!("client {}: {e}", d.report.client))
+    let latency = Latency::of(
+        done.iter_mut()
+            .flat_map(|d| d.latencies.drain(..))
+            .collect(),
+    );
+    let per_client: Vec<ClientReport> = done.into_iter().map(|d| d.report).collect();
+    let reconnects = per_client.iter().map(|c| c.reconnects).sum();
+    FleetReport::of(
+        o,
+        &base,
+        per_client,
+        [
+            synth_end.map_or(0.0, |a| (a - t0).as_secs_f64()),
+            step_phase,
+        ],
+        latency,
+        None,
+        reconnects,
+    )
+}
+
+impl FleetReport {
+    /// The report of `o`'s fleet from its clients' reports (in client order), the lengths of the
+    /// synthesize and step phases (s), the step latency, the batch round trip (`--batch`) and the
+    /// reconnections (each stream's once).
+    fn of(
+        o: &FleetOptions,
+        base: &scenario::Scenario,
+        per_client: Vec<ClientReport>,
+        [synthesize_phase_seconds, step_phase_seconds]: [f64; 2],
+        step_latency: Latency,
+        batch_round_trip: Option<Latency>,
+        reconnects: u64,
+    ) -> Result<Self, ClientError> {
+        let distinct = |synthesised_only: bool| {
+            let mut ids: Vec<&str> = per_client
+                .iter()
+                .filter(|c| !c.gain_set_id.is_empty())
+                .filter(|c| !(synthesised_only && c.cached))
+                .map(|c| c.gain_set_id.as_str())
+                .collect();
+            ids.sort_unstable();
+            ids.dedup();
+            ids.len()
+        };
+        let steps_total: u64 = per_client.iter().map(|c| c.steps).sum();
+        let errors: Vec<String> = per_client
+            .iter()
+            .filter_map(|c| {
+                c.error
+                    .as_ref()
+                    .map(|e| format!("client {}: {e}", c.client))
+            })
+            .collect();
+        Ok(Self {
+            server: o.remote.url.clone(),
+            scenario: base.name.clone(),
+            clients: o.clients,
+            realtime: o.realtime,
+            distinct_gain_sets: distinct(false),
+            gain_sets_synthesised: distinct(true),
+            server_syntheses_total: server_syntheses(o)?,
+            synthesize_phase_seconds,
+            step_phase_seconds,
+            steps_total,
+            steps_per_second: crate::stats::per_second(steps_total, step_phase_seconds),
+            step_latency,
+            outage_steps: per_client.iter().map(|c| c.outage_steps).sum(),
+            reconnects,
+            failed_clients: errors.len(),
+            errors,
+            batch_round_trip,
+            per_client,
         })
-        .collect();
-    let server_syntheses_total = server_syntheses(o)?;
-    let report = FleetReport {
-        server: o.remote.url.clone(),
-        scenario: base.name.clone(),
-        clients: o.clients,
-        realtime: o.realtime,
-        distinct_gain_sets: ids.len(),
-        gain_sets_synthesised: synthesised.len(),
-        server_syntheses_total,
-        synthesize_phase_seconds: synth_end.map_or(0.0, |a| (a - t0).as_secs_f64()),
-        step_phase_seconds: step_phase,
-        steps_total,
-        steps_per_second: crate::stats::per_second(steps_total, step_phase),
-        step_latency: Latency::of(
-            done.iter_mut()
-                .flat_map(|d| d.latencies.drain(..))
-                .collect(),
-        ),
-        outage_steps: done.iter().map(|d| d.report.outage_steps).sum(),
-        reconnects: done.iter().map(|d| d.report.reconnects).sum(),
-        failed_clients: errors.len(),
-        errors,
-        batch_round_trip: None,
-        per_client: done.into_iter().map(|d| d.report).collect(),
-    };
-    Ok(report)
+    }
 }
 
 /// Where client `i` writes its files (`--out`): `out/client-NNN/`, every 10th sample in the trace.
@@ -345,42 +373,19 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
             }
         })
         .collect();
-    let step_phase = (ended - synth_end).as_secs_f64();
-    let steps_total = steps * n as u64;
     let round_trip = Latency::of(session.take_round_trips());
-    let server_syntheses_total = server_syntheses(o)?;
-    let mut distinct = ids.clone();
-    distinct.sort_unstable();
-    distinct.dedup();
-    let synthesised = gain_sets.iter().filter(|(_, cached, _)| !cached).count();
-    let errors: Vec<String> = per_client
-        .iter()
-        .filter_map(|c| {
-            c.error
-                .as_ref()
-                .map(|e| format!("client {}: {e}", c.client))
-        })
-        .collect();
-    Ok(FleetReport {
-        server: o.remote.url.clone(),
-        scenario: base.name.clone(),
-        clients: n,
-        realtime: o.realtime,
-        distinct_gain_sets: distinct.len(),
-        gain_sets_synthesised: synthesised,
-        server_syntheses_total,
-        synthesize_phase_seconds: (synth_end - t0).as_secs_f64(),
-        step_phase_seconds: step_phase,
-        steps_total,
-        steps_per_second: crate::stats::per_second(steps_total, step_phase),
-        step_latency: round_trip,
-        outage_steps: per_client.iter().map(|c| c.outage_steps).sum(),
-        reconnects,
-        failed_clients: errors.len(),
-        errors,
-        batch_round_trip: Some(round_trip),
+    FleetReport::of(
+        o,
+        base,
         per_client,
-    })
+        [
+            (synth_end - t0).as_secs_f64(),
+            (ended - synth_end).as_secs_f64(),
+        ],
+        round_trip,
+        Some(round_trip),
+        reconnects,
+    )
 }
 
 fn client(
