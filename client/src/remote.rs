@@ -536,7 +536,8 @@ impl RemoteController {
     /// [`Self::open`]; a `NOT_FOUND` (this replica does not hold the gain set) is answered with a
     /// `Synthesize` of the held problem and one more attempt. The Synthesize waits at most
     /// `connect_timeout + step_timeout`, like opening a stream, so a sample is answered or an outage
-    /// within that bound (the fail-safe); a peer fill takes milliseconds, and a synthesis that outlasts
+    /// within that bound (the fail-safe); a peer fill takes milliseconds (a server whose fill slots are
+    /// all busy answers UNAVAILABLE instead: an outage, retried), and a synthesis that outlasts
     /// the wait goes on on the server and is stored (callers that left do not cancel a solve that
     /// started), so a later attempt finds it.
     fn open_or_resynthesize(

@@ -232,8 +232,8 @@ pub struct Config {
     pub peer_copies: usize,
 
     /// How many gain sets may be filled from peers at once (each fill asks every peer); a further miss
-    /// waits for one up to four peer timeouts, then is answered as a miss without asking (counted in
-    /// dsas_peer_fills_shed_total).
+    /// waits for one up to two peer timeouts, then is answered UNAVAILABLE without asking (counted in
+    /// dsas_peer_fill_shed_total).
     #[arg(long, env = "DSAS_PEER_FILLS", default_value_t = defaults::PEER_FILLS, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=4096))]
     pub peer_fills: usize,
 }

@@ -18,7 +18,7 @@ use tracing::{debug, info, warn};
 
 use crate::error::ServiceError;
 use crate::metrics::Metrics;
-use crate::peers::{Fetched, Peers};
+use crate::peers::Peers;
 use crate::routing;
 
 /// Where the gain store is.
@@ -41,7 +41,26 @@ pub const DEFAULT_PAGE_SIZE: usize = 100;
 pub const MAX_PAGE_SIZE: usize = 1000;
 
 /// One peer fill, awaited by every request that misses the same id meanwhile.
-type Fill = Shared<BoxFuture<'static, Option<Arc<pb::GainSet>>>>;
+type Fill = Shared<BoxFuture<'static, Filled>>;
+
+/// What a peer fill gave ([`Core::fill`]).
+#[derive(Clone, Debug)]
+pub enum Filled {
+    /// From a peer, checked and stored.
+    Found(Arc<pb::GainSet>),
+    /// No peer has it (or there are no peers, or it could not be stored).
+    Missing,
+    /// Not asked: every `--peer-fills` slot stayed busy (`crate::peers::FILL_WAIT_FACTOR` peer timeouts).
+    Shed,
+}
+
+/// The answer to a call whose peer fill was shed: retry later (the dsas client does).
+fn fills_busy(id: GainSetId) -> ServiceError {
+    ServiceError::Unavailable(format!(
+        "gain set {id}: not in this replica's store, and its peers could not be asked now (every \
+         --peer-fills slot is busy); retry"
+    ))
+}
 
 /// A gain set resolved for a Step stream.
 #[derive(Debug)]
@@ -212,9 +231,11 @@ impl Core {
         if let Some(g) = self.lookup(id).await? {
             return Ok(g);
         }
-        self.fill(id)
-            .await
-            .ok_or_else(|| ServiceError::NotFound(id.to_hex()))
+        match self.fill(id).await {
+            Filled::Found(g) => Ok(g),
+            Filled::Missing => Err(ServiceError::NotFound(id.to_hex())),
+            Filled::Shed => Err(fills_busy(id)),
+        }
     }
 
     /// `GetGainSet`; a peer's fetch (`from_peer`) is answered from the store only, any other call also
@@ -466,14 +487,18 @@ impl Core {
         r.clone().expect("waited for Some")
     }
 
-    /// Gain set `id` from a peer ([`Peers::fetch`]: checked from its certificate), stored; `None` without
-    /// peers or when none has it. Concurrent misses of one id share one fill. The fill runs as its own
-    /// task, which also removes its entry: callers that leave (a cancelled Step resolution, a deadline)
-    /// neither leave it behind nor stop it half way.
-    pub async fn fill(self: &Arc<Self>, id: GainSetId) -> Option<Arc<pb::GainSet>> {
-        self.peers.as_ref()?;
+    /// Gain set `id` from a peer ([`Peers::fetch`]: checked from its certificate), stored, once one of
+    /// the `--peer-fills` slots is free. Concurrent misses of one id share one fill. The fill runs as its
+    /// own task, which also removes its entry: callers that leave (a cancelled Step resolution, a
+    /// deadline) neither leave it behind nor stop it half way.
+    pub async fn fill(self: &Arc<Self>, id: GainSetId) -> Filled {
+        if self.peers.is_none() {
+            return Filled::Missing;
+        }
         let fill = {
-            let mut fills = self.fills.lock().ok()?;
+            let Ok(mut fills) = self.fills.lock() else {
+                return Filled::Missing;
+            };
             fills
                 .entry(id)
                 .or_insert_with(|| {
@@ -485,41 +510,42 @@ impl Core {
                         }
                         r
                     });
-                    async move { task.await.ok().flatten() }.boxed().shared()
+                    async move { task.await.unwrap_or(Filled::Missing) }
+                        .boxed()
+                        .shared()
                 })
                 .clone()
         };
         fill.await
     }
 
-    async fn fill_once(self: Arc<Self>, id: GainSetId) -> Option<Arc<pb::GainSet>> {
-        let peers = self.peers.as_ref()?;
+    async fn fill_once(self: Arc<Self>, id: GainSetId) -> Filled {
+        let Some(peers) = self.peers.as_ref() else {
+            return Filled::Missing;
+        };
+        let Some(_slot) = peers.fill_slot().await else {
+            // Counted, logged at debug only: under a flood of unknown ids this is every request.
+            self.metrics.peer_fill_shed.inc();
+            debug!(gain_set_id = %id, "peer fill shed: every --peer-fills slot busy");
+            return Filled::Shed;
+        };
         let t0 = Instant::now();
-        let (g, from) = match peers.fetch(id, &self.metrics).await {
-            Fetched::Found(g, from) => (*g, from),
-            Fetched::Missing => {
-                self.metrics.peer_fill_misses.inc();
-                info!(gain_set_id = %id, "no peer has the gain set");
-                return None;
-            }
-            Fetched::Shed => {
-                // Counted, logged at debug only: under a flood of unknown ids this is every request.
-                self.metrics.peer_fills_shed.inc();
-                debug!(gain_set_id = %id, "peer fill shed: every --peer-fills slot busy");
-                return None;
-            }
+        let Some((g, from)) = peers.fetch(id, &self.metrics).await else {
+            self.metrics.peer_fill_misses.inc();
+            info!(gain_set_id = %id, "no peer has the gain set");
+            return Filled::Missing;
         };
         let store = match self.store().await {
             Ok(s) => s,
             Err(e) => {
                 warn!(gain_set_id = %id, error = %e, "peer fill: no store to keep it in");
-                return None;
+                return Filled::Missing;
             }
         };
         let bytes = g.encode_to_vec();
         if let Err(e) = Self::blocking(move || Ok(store.put(&id, &bytes)?)).await {
             warn!(gain_set_id = %id, error = %e, "peer fill: storing failed");
-            return None;
+            return Filled::Missing;
         }
         let secs = t0.elapsed().as_secs_f64();
         self.metrics.peer_fills.inc();
@@ -527,7 +553,7 @@ impl Core {
         info!(gain_set_id = %id, peer = %from, ms = secs * 1e3, "gain set filled from a peer (checked, stored)");
         let g = Arc::new(g);
         self.hot_put(id, g.clone());
-        Some(g)
+        Filled::Found(g)
     }
 
     /// A solver slot for the flight of `id`, or `None` once every waiter has left before one was free
@@ -571,8 +597,11 @@ impl Core {
         problem: Problem,
         flight: &Flight,
     ) -> Option<FlightResult> {
-        if let Some(g) = self.fill(id).await {
-            return Some(Ok((g, true)));
+        match self.fill(id).await {
+            Filled::Found(g) => return Some(Ok((g, true))),
+            // Not a synthesis in its place: the peers may hold it, and the caller retries.
+            Filled::Shed => return Some(Err(fills_busy(id))),
+            Filled::Missing => {}
         }
         let _permit = match self.slot_while_waited_for(id, flight).await? {
             Ok(p) => p,

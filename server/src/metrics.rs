@@ -120,7 +120,7 @@ pub struct Metrics {
     pub peer_fills: Counter,
     pub peer_fill_rejected: Counter,
     pub peer_fill_misses: Counter,
-    pub peer_fills_shed: Counter,
+    pub peer_fill_shed: Counter,
     pub peer_copies: Counter,
     pub peer_fill_seconds: Histogram,
     registry: Registry,
@@ -158,7 +158,7 @@ impl Metrics {
         let peer_fills = Counter::default();
         let peer_fill_rejected = Counter::default();
         let peer_fill_misses = Counter::default();
-        let peer_fills_shed = Counter::default();
+        let peer_fill_shed = Counter::default();
         let peer_copies = Counter::default();
         // 1 ms .. ~4 s.
         let peer_fill_seconds = Histogram::new(exponential_buckets(1e-3, 2.0, 13));
@@ -287,9 +287,9 @@ impl Metrics {
             peer_fill_misses.clone(),
         );
         registry.register(
-            "dsas_peer_fills_shed",
+            "dsas_peer_fill_shed",
             "Peer fills not made because every --peer-fills slot stayed busy (answered as a miss)",
-            peer_fills_shed.clone(),
+            peer_fill_shed.clone(),
         );
         registry.register(
             "dsas_peer_copies",
@@ -327,7 +327,7 @@ impl Metrics {
             peer_fills,
             peer_fill_rejected,
             peer_fill_misses,
-            peer_fills_shed,
+            peer_fill_shed,
             peer_copies,
             peer_fill_seconds,
             registry,

@@ -16,9 +16,10 @@
 //! owner of a dead replica's key finds it in its store or fills it from the copy.
 //!
 //! Rated: every fill asks every peer, so a stream of misses of distinct ids (ids nobody has) would be
-//! multiplied by the number of peers. At most `--peer-fills` fills run at once; a further one waits for
-//! one of them up to [`FILL_WAIT_FACTOR`] peer timeouts and is otherwise answered as a miss without
-//! asking anyone (shed, counted). Concurrent misses of one id share one fill (`Core::fill`).
+//! multiplied by the number of peers. At most `--peer-fills` fills run at once ([`Peers::fill_slot`]); a
+//! further one waits for one of them up to [`FILL_WAIT_FACTOR`] peer timeouts and is otherwise shed
+//! without asking anyone (`Core::fill`: UNAVAILABLE to its callers, counted). Concurrent misses of one id
+//! share one fill.
 
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
@@ -34,7 +35,7 @@ use dsas_proto::v1 as pb;
 use dsas_proto::v1::shared_control_client::SharedControlClient;
 use dsas_proto::{gain_set_id, PEER_FETCH_HEADER};
 use futures::stream::{FuturesUnordered, StreamExt};
-use tokio::sync::Semaphore;
+use tokio::sync::{Semaphore, SemaphorePermit};
 use tonic::codegen::http::Uri;
 use tonic::metadata::AsciiMetadataValue;
 use tonic::transport::{Channel, Endpoint};
@@ -147,20 +148,11 @@ pub struct Peers {
     fill_slots: Semaphore,
 }
 
-/// How long a fill waits for one of the `--peer-fills` slots, in peer timeouts (each fill ahead of it
-/// ends within about one), before it is shed.
-pub const FILL_WAIT_FACTOR: u32 = 4;
-
-/// What a fill found.
-#[derive(Debug)]
-pub enum Fetched {
-    /// A peer's gain set that passed [`check_answer`], and that peer's address.
-    Found(Box<pb::GainSet>, SocketAddr),
-    /// No peer had it (or none could be asked, or every answer failed the check).
-    Missing,
-    /// Not asked: every fill slot stayed busy for [`FILL_WAIT_FACTOR`] peer timeouts.
-    Shed,
-}
+/// How long a fill waits for one of the `--peer-fills` slots, in peer timeouts, before it is shed. A fill
+/// that finds its gain set ends with the first verified answer (milliseconds); one that finds nothing
+/// within the peer name's resolution and the asks, up to two peer timeouts. Two keep a shed Step
+/// resolution within the client's time to open a stream (connect plus step timeout, 3 s by default).
+pub const FILL_WAIT_FACTOR: u32 = 2;
 
 impl std::fmt::Debug for Peers {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -292,13 +284,23 @@ impl Peers {
         }
     }
 
-    /// Gain set `id` from the first peer whose answer passes [`check_answer`], once a fill slot is free
-    /// (see the module's "Rated").
-    pub async fn fetch(&self, id: GainSetId, metrics: &Metrics) -> Fetched {
+    /// One of the `--peer-fills` slots, held for one fill, waited for at most [`FILL_WAIT_FACTOR`] peer
+    /// timeouts; `None`: every slot stayed busy (the fill is shed).
+    pub async fn fill_slot(&self) -> Option<SemaphorePermit<'_>> {
         let wait = self.timeout.saturating_mul(FILL_WAIT_FACTOR);
-        let Ok(Ok(_slot)) = tokio::time::timeout(wait, self.fill_slots.acquire()).await else {
-            return Fetched::Shed;
-        };
+        tokio::time::timeout(wait, self.fill_slots.acquire())
+            .await
+            .ok()?
+            .ok()
+    }
+
+    /// Gain set `id` from the first peer whose answer passes [`check_answer`], with that peer's address;
+    /// `None` when no peer has it (or none could be asked). The caller holds a [`Peers::fill_slot`].
+    pub async fn fetch(
+        &self,
+        id: GainSetId,
+        metrics: &Metrics,
+    ) -> Option<(pb::GainSet, SocketAddr)> {
         let addrs = self.addresses().await;
         let mut replies: FuturesUnordered<_> = addrs
             .iter()
@@ -315,7 +317,7 @@ impl Peers {
                         .await
                         .unwrap_or_else(|e| Err(format!("check failed: {e}")));
                     match checked {
-                        Ok(g) => return Fetched::Found(Box::new(g), addr),
+                        Ok(g) => return Some((g, addr)),
                         Err(why) => {
                             metrics.peer_fill_rejected.inc();
                             warn!(peer = %addr, gain_set_id = %id, reason = %why, "peer's answer rejected");
@@ -324,7 +326,7 @@ impl Peers {
                 }
             }
         }
-        Fetched::Missing
+        None
     }
 
     /// Ask `--peer-copies` peers (the highest-ranked for `id`) to fill the new gain set `id`; returns how
@@ -368,9 +370,9 @@ impl Peers {
 /// `--peer-fills` unless set.
 pub const DEFAULT_FILLS: usize = crate::config::defaults::PEER_FILLS;
 
-/// A copy's time, in peer timeouts: the peer's own fill (its peers, within one timeout each), its check
-/// and its store.
-pub const COPY_TIMEOUT_FACTOR: u32 = 6;
+/// A copy's time, in peer timeouts: the peer's wait for one of its fill slots, its own fill (its peers,
+/// within one timeout each), its check and its store.
+pub const COPY_TIMEOUT_FACTOR: u32 = FILL_WAIT_FACTOR + 6;
 
 /// The rendezvous-hash rank of peer `addr` for `id` (the highest ranks hold the copies).
 fn rank(id: GainSetId, addr: &SocketAddr) -> u64 {

@@ -282,9 +282,9 @@ async fn a_routing_key_that_is_not_the_calls_is_invalid_argument_naming_the_head
 
 /// Misses of distinct ids nobody has (a flood of made-up ids) ask the peers for at most `--peer-fills`
 /// of them at a time: here one, against a peer that accepts connections and never answers, so each fill
-/// lasts the whole 300 ms peer timeout. The other misses wait for the slot up to four peer timeouts
-/// (1.2 s) and are then shed: NOT_FOUND without asking, counted. Without the limit all ten would ask at
-/// once (ten misses, nothing shed).
+/// lasts the whole 1 s peer timeout. The other misses wait for the slot up to two peer timeouts and are
+/// then shed: UNAVAILABLE without asking (retry later), counted. Without the limit all ten would ask at
+/// once (ten NOT_FOUND, nothing shed).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
     let silent = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
@@ -307,7 +307,7 @@ async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
                 "--peer-fills",
                 "1",
                 "--peer-timeout-ms",
-                "300",
+                "1000",
             ],
             ..Opts::default()
         },
@@ -326,16 +326,20 @@ async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
     ))
     .await;
     let took = t0.elapsed();
-    for a in &answers {
-        assert_eq!(a.as_ref().unwrap_err().code(), Code::NotFound, "{a:?}");
-    }
+    let code = |c: Code| {
+        answers
+            .iter()
+            .filter(|a| a.as_ref().unwrap_err().code() == c)
+            .count()
+    };
+    let (missing, busy) = (code(Code::NotFound), code(Code::Unavailable));
     let asked = s.metric("dsas_peer_fill_misses_total");
-    let shed = s.metric("dsas_peer_fills_shed_total");
+    let shed = s.metric("dsas_peer_fill_shed_total");
     eprintln!("10 misses in {took:?}: {asked} asked the peer (one at a time), {shed} shed");
-    assert_eq!(asked + shed, 10.0);
-    // One at a time, 300 ms each, within the 1.2 s wait: four or five asked (fewer on a slow machine),
-    // the rest shed.
-    assert!((1.0..=5.0).contains(&asked), "asked {asked}");
-    assert!(shed >= 5.0, "shed {shed}");
+    assert_eq!(missing + busy, 10, "{answers:?}");
+    assert_eq!((missing as f64, busy as f64), (asked, shed));
+    // One at a time, 1 s each, within the 2 s wait: two or three asked, the rest shed.
+    assert!((1.0..=3.0).contains(&asked), "asked {asked}");
+    assert!(shed >= 7.0, "shed {shed}");
     assert_eq!(s.metric("dsas_syntheses_total"), 0.0);
 }
