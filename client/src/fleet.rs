@@ -345,13 +345,14 @@ fn run_batched(o: &FleetOptions, base: &scenario::Scenario) -> Result<FleetRepor
     }
     let ended = Instant::now();
     let reconnects = session.reconnects();
-    let per_client: Vec<ClientReport> = vehicles
+    // Every vehicle's figures first (its wall time ends here), then the files, in parallel.
+    let finished: Vec<_> = vehicles.into_iter().map(|v| v.finish(reconnects)).collect();
+    let per_client: Vec<ClientReport> = finished
         .into_par_iter()
         .zip(max_abs)
         .zip(traces)
         .enumerate()
-        .map(|(i, ((v, m), trace))| {
-            let stats = v.finish(reconnects);
+        .map(|(i, ((stats, m), trace))| {
             let (g, cached, secs) = &gain_sets[i % designs];
             let error = client_output(o, i).and_then(|out| {
                 report_run(&scns[i], g, &stats, trace, Some(&out))
