@@ -280,13 +280,9 @@ async fn a_routing_key_that_is_not_the_calls_is_invalid_argument_naming_the_head
     assert_eq!(server.metric("dsas_syntheses_total"), 0.0);
 }
 
-/// Misses of distinct ids nobody has (a flood of made-up ids) ask the peers for at most `--peer-fills`
-/// of them at a time: here one, against a peer that accepts connections and never answers, so each fill
-/// lasts the whole 1 s peer timeout. The other misses wait for the slot up to two peer timeouts and are
-/// then shed: UNAVAILABLE without asking (retry later), counted. Without the limit all ten would ask at
-/// once (ten NOT_FOUND, nothing shed).
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
+/// A serving replica on the empty store `dir` with `--peer-fills 1`, the peer timeout `timeout_ms`, and
+/// one peer that accepts connections and never answers (each fill lasts the whole peer timeout).
+async fn replica_with_a_silent_peer(dir: &std::path::Path, timeout_ms: &str) -> common::Server {
     let silent = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let silent_url = format!("http://{}", silent.local_addr().unwrap());
     tokio::spawn(async move {
@@ -295,9 +291,8 @@ async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
             held.push(c);
         }
     });
-    let tmp = temp_dir();
     let s = start(
-        &tmp.path().join("a"),
+        dir,
         Opts {
             extra: &[
                 "--peers",
@@ -307,12 +302,24 @@ async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
                 "--peer-fills",
                 "1",
                 "--peer-timeout-ms",
-                "1000",
+                timeout_ms,
             ],
             ..Opts::default()
         },
     );
     s.wait_serving().await;
+    s
+}
+
+/// Misses of distinct ids nobody has (a flood of made-up ids) ask the peers for at most `--peer-fills`
+/// of them at a time: here one, against a peer that accepts connections and never answers, so each fill
+/// lasts the whole 1 s peer timeout. The other misses wait for the slot up to two peer timeouts and are
+/// then shed: UNAVAILABLE without asking (retry later), counted. Without the limit all ten would ask at
+/// once (ten NOT_FOUND, nothing shed).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
+    let tmp = temp_dir();
+    let s = replica_with_a_silent_peer(&tmp.path().join("a"), "1000").await;
     let mut clients = Vec::new();
     for _ in 0..10 {
         clients.push(s.client().await);
@@ -341,5 +348,42 @@ async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
     // One at a time, 1 s each, within the 2 s wait: two or three asked, the rest shed.
     assert!((1.0..=3.0).contains(&asked), "asked {asked}");
     assert!(shed >= 7.0, "shed {shed}");
+    assert_eq!(s.metric("dsas_syntheses_total"), 0.0);
+}
+
+/// A Synthesize whose peer fill is shed is UNAVAILABLE, not a synthesis in the fill's place (the peers
+/// may hold it; the client retries). `--peer-fills 1`, a peer that never answers, a 2 s peer timeout
+/// (so a fill lasts 2 s and a miss waits up to 4 s for the slot): three misses queue ahead of the
+/// Synthesize, 0.3 s apart, and hold the slot over [0, 2], [2, 4] and [4, 6] s; the Synthesize, queued
+/// at 0.9 s, gives up at 4.9 s.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_synthesize_whose_fill_is_shed_is_unavailable_and_synthesises_nothing() {
+    let tmp = temp_dir();
+    let s = replica_with_a_silent_peer(&tmp.path().join("a"), "2000").await;
+    let mut misses = Vec::new();
+    for k in 0..3u8 {
+        let mut c = s.client().await;
+        misses.push(tokio::spawn(async move {
+            let id = format!("{:02x}", 0xa0 + k).repeat(32);
+            c.get_gain_set(pb::GetGainSetRequest { id }).await
+        }));
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    }
+    let t0 = Instant::now();
+    let e = s
+        .client()
+        .await
+        .synthesize(cheap_request())
+        .await
+        .expect_err("shed");
+    eprintln!("Synthesize answered after {:?}: {e:?}", t0.elapsed());
+    assert_eq!(e.code(), Code::Unavailable, "{e:?}");
+    assert!(e.message().contains("--peer-fills"), "{e:?}");
+    for m in misses {
+        let r = m.await.unwrap();
+        assert_eq!(r.unwrap_err().code(), Code::NotFound);
+    }
+    assert_eq!(s.metric("dsas_peer_fill_shed_total"), 1.0);
+    assert_eq!(s.metric("dsas_peer_fill_misses_total"), 3.0);
     assert_eq!(s.metric("dsas_syntheses_total"), 0.0);
 }
