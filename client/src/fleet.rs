@@ -123,6 +123,10 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
         }
     }
     let base = scenario::build(o.scenario, &o.scenario_options)?;
+    if o.out.is_some() {
+        let steps = (base.config.duration_s / base.config.dt_s).round() as u64;
+        check_trace_memory(trace_bytes(o.clients, steps), memory_available())?;
+    }
     if o.batch {
         return run_batched(o, &base);
     }
@@ -231,6 +235,44 @@ impl FleetReport {
             batch_round_trip,
             per_client,
         })
+    }
+}
+
+/// The bytes of traces a fleet with `--out` holds at its end: every client's whole trace.
+fn trace_bytes(clients: usize, steps: u64) -> u64 {
+    let sample = std::mem::size_of::<crate::sim::Sample>() as u64;
+    (clients as u64)
+        .saturating_mul(steps)
+        .saturating_mul(sample)
+}
+
+/// `MemAvailable` of `/proc/meminfo`, bytes; `None` where there is none (not Linux) or it cannot be read.
+fn memory_available() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kb = info
+        .lines()
+        .find_map(|l| l.strip_prefix("MemAvailable:"))?
+        .trim()
+        .strip_suffix("kB")?
+        .trim()
+        .parse::<u64>()
+        .ok()?;
+    Some(kb.saturating_mul(1024))
+}
+
+/// A fleet whose `--out` traces would not fit in the memory available is a usage error before anything
+/// runs (rather than the allocator's abort at the end of the run).
+fn check_trace_memory(need: u64, available: Option<u64>) -> Result<(), ClientError> {
+    match available {
+        Some(avail) if need > avail => Err(ClientError::usage(format!(
+            "--out: the fleet would keep {:.1} GB of traces (every client's whole run, {} bytes a \
+             sample), more than the {:.1} GB of memory available; use fewer --clients, a shorter \
+             --duration, or no --out",
+            need as f64 / 1e9,
+            std::mem::size_of::<crate::sim::Sample>(),
+            avail as f64 / 1e9
+        ))),
+        _ => Ok(()),
     }
 }
 
@@ -503,4 +545,32 @@ pub fn describe(r: &FleetReport) -> String {
         let _ = writeln!(o, "  error: {e}");
     }
     o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn out_traces_that_do_not_fit_are_a_usage_error_naming_out() {
+        // 1 000 clients, 5 s at 1 kHz: 5 million samples.
+        let need = trace_bytes(1000, 5000);
+        assert_eq!(
+            need,
+            5_000_000 * std::mem::size_of::<crate::sim::Sample>() as u64
+        );
+        assert!(check_trace_memory(need, Some(need)).is_ok());
+        assert!(check_trace_memory(need, None).is_ok());
+        let e = check_trace_memory(need, Some(need - 1)).unwrap_err();
+        assert!(matches!(e, ClientError::Usage(_)), "{e:?}");
+        assert!(e.to_string().contains("--out"), "{e}");
+        assert_eq!(trace_bytes(usize::MAX, u64::MAX), u64::MAX, "saturates");
+    }
+
+    #[test]
+    fn the_memory_available_is_read_on_linux() {
+        if cfg!(target_os = "linux") {
+            assert!(memory_available().is_some_and(|b| b > 0));
+        }
+    }
 }
