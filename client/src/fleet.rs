@@ -123,9 +123,11 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
         }
     }
     let base = scenario::build(o.scenario, &o.scenario_options)?;
-    if o.out.is_some() {
+    // Every client of a fleet of streams keeps its whole trace (its summary is made from it); a batch
+    // fleet keeps them only for --out.
+    if !o.batch || o.out.is_some() {
         let steps = (base.config.duration_s / base.config.dt_s).round() as u64;
-        check_trace_memory(trace_bytes(o.clients, steps), memory_available())?;
+        check_trace_memory(trace_bytes(o.clients, steps), memory_available(), o.batch)?;
     }
     if o.batch {
         return run_batched(o, &base);
@@ -260,14 +262,21 @@ fn memory_available() -> Option<u64> {
     Some(kb.saturating_mul(1024))
 }
 
-/// A fleet whose `--out` traces would not fit in the memory available is a usage error before anything
-/// runs (rather than the allocator's abort at the end of the run).
-fn check_trace_memory(need: u64, available: Option<u64>) -> Result<(), ClientError> {
+/// A fleet whose traces would not fit in the memory available is a usage error before anything runs
+/// (rather than the allocator's abort): a `batch` fleet's for `--out`, a fleet of streams' always.
+fn check_trace_memory(need: u64, available: Option<u64>, batch: bool) -> Result<(), ClientError> {
+    let (who, way_out) = if batch {
+        ("--out: the batch fleet", "or no --out")
+    } else {
+        (
+            "the fleet of streams (each client's summary is made from its whole trace)",
+            "or --batch without --out",
+        )
+    };
     match available {
         Some(avail) if need > avail => Err(ClientError::usage(format!(
-            "--out: the fleet would keep {:.1} GB of traces (every client's whole run, {} bytes a \
-             sample), more than the {:.1} GB of memory available; use fewer --clients, a shorter \
-             --duration, or no --out",
+            "{who} would keep {:.1} GB of traces ({} bytes a sample), more than the {:.1} GB of \
+             memory available; use fewer --clients, a shorter --duration, {way_out}",
             need as f64 / 1e9,
             std::mem::size_of::<crate::sim::Sample>(),
             avail as f64 / 1e9
@@ -552,18 +561,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn out_traces_that_do_not_fit_are_a_usage_error_naming_out() {
+    fn traces_that_do_not_fit_are_a_usage_error_with_the_way_out() {
         // 1 000 clients, 5 s at 1 kHz: 5 million samples.
         let need = trace_bytes(1000, 5000);
         assert_eq!(
             need,
             5_000_000 * std::mem::size_of::<crate::sim::Sample>() as u64
         );
-        assert!(check_trace_memory(need, Some(need)).is_ok());
-        assert!(check_trace_memory(need, None).is_ok());
-        let e = check_trace_memory(need, Some(need - 1)).unwrap_err();
-        assert!(matches!(e, ClientError::Usage(_)), "{e:?}");
-        assert!(e.to_string().contains("--out"), "{e}");
+        for batch in [true, false] {
+            assert!(check_trace_memory(need, Some(need), batch).is_ok());
+            assert!(check_trace_memory(need, None, batch).is_ok());
+            let e = check_trace_memory(need, Some(need - 1), batch).unwrap_err();
+            assert!(matches!(e, ClientError::Usage(_)), "{e:?}");
+            let way_out = if batch { "no --out" } else { "--batch" };
+            assert!(e.to_string().contains(way_out), "{e}");
+        }
         assert_eq!(trace_bytes(usize::MAX, u64::MAX), u64::MAX, "saturates");
     }
 
