@@ -127,7 +127,14 @@ pub fn run_fleet(o: &FleetOptions) -> Result<FleetReport, ClientError> {
     // fleet keeps them only for --out.
     if !o.batch || o.out.is_some() {
         let steps = (base.config.duration_s / base.config.dt_s).round() as u64;
-        check_trace_memory(trace_bytes(o.clients, steps), memory_available(), o.batch)?;
+        // Lane keeping with a driver also runs the driver alone at the end (`report_run`): a second trace.
+        let traces = if base.kind == ScenarioKind::LaneKeeping {
+            2
+        } else {
+            1
+        };
+        let need = trace_bytes(o.clients, steps).saturating_mul(traces);
+        check_trace_memory(need, memory_available(), o.batch)?;
     }
     if o.batch {
         return run_batched(o, &base);
@@ -240,7 +247,8 @@ impl FleetReport {
     }
 }
 
-/// The bytes of traces a fleet with `--out` holds at its end: every client's whole trace.
+/// The bytes of `clients` whole traces of `steps` samples (what a fleet of streams holds, and a batch
+/// fleet with `--out`).
 fn trace_bytes(clients: usize, steps: u64) -> u64 {
     let sample = std::mem::size_of::<crate::sim::Sample>() as u64;
     (clients as u64)
@@ -248,10 +256,45 @@ fn trace_bytes(clients: usize, steps: u64) -> u64 {
         .saturating_mul(sample)
 }
 
-/// `MemAvailable` of `/proc/meminfo`, bytes; `None` where there is none (not Linux) or it cannot be read.
+/// The memory this process may still use, bytes: `MemAvailable` of `/proc/meminfo`, and no more than
+/// what its cgroup's limit leaves (a container's limit, which `/proc/meminfo` does not show: cgroup v2
+/// `memory.max - memory.current`, v1 `memory.limit_in_bytes - memory.usage_in_bytes`); `None` where
+/// neither can be read (not Linux).
 fn memory_available() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let kb = info
+    let read = |p: &str| std::fs::read_to_string(p).ok();
+    let headroom = |limit: &str, usage: &str| match (read(limit), read(usage)) {
+        (Some(l), Some(u)) => match (l.trim().parse::<u64>(), u.trim().parse::<u64>()) {
+            (Ok(l), Ok(u)) => Some(l.saturating_sub(u)),
+            _ => None, // v2's "max": no limit
+        },
+        _ => None,
+    };
+    let host = read("/proc/meminfo").and_then(|m| mem_available(&m));
+    let cgroup =
+        headroom("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current").or_else(|| {
+            headroom(
+                "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+                "/sys/fs/cgroup/memory/memory.usage_in_bytes",
+            )
+        });
+    match (host, cgroup) {
+        (Some(h), Some(c)) => Some(h.min(c)),
+        (h, c) => h.or(c),
+    }
+}
+
+/// `bytes` for a person: MB below 10 GB, else GB.
+fn size(bytes: u64) -> String {
+    if bytes < 10_000_000_000 {
+        format!("{:.0} MB", bytes as f64 / 1e6)
+    } else {
+        format!("{:.1} GB", bytes as f64 / 1e9)
+    }
+}
+
+/// `MemAvailable` of a `/proc/meminfo` text, bytes.
+fn mem_available(meminfo: &str) -> Option<u64> {
+    let kb = meminfo
         .lines()
         .find_map(|l| l.strip_prefix("MemAvailable:"))?
         .trim()
@@ -275,11 +318,11 @@ fn check_trace_memory(need: u64, available: Option<u64>, batch: bool) -> Result<
     };
     match available {
         Some(avail) if need > avail => Err(ClientError::usage(format!(
-            "{who} would keep {:.1} GB of traces ({} bytes a sample), more than the {:.1} GB of \
-             memory available; use fewer --clients, a shorter --duration, {way_out}",
-            need as f64 / 1e9,
+            "{who} would keep {} of traces ({} bytes a sample), more than the {} of memory \
+             available; use fewer --clients, a shorter --duration, {way_out}",
+            size(need),
             std::mem::size_of::<crate::sim::Sample>(),
-            avail as f64 / 1e9
+            size(avail)
         ))),
         _ => Ok(()),
     }
@@ -580,8 +623,13 @@ mod tests {
     }
 
     #[test]
-    fn the_memory_available_is_read_on_linux() {
-        if cfg!(target_os = "linux") {
+    fn mem_available_is_read_from_meminfo() {
+        let m =
+            "MemTotal:       24576000 kB\nMemFree:         1000 kB\nMemAvailable:   12345678 kB\n";
+        assert_eq!(mem_available(m), Some(12_345_678 * 1024));
+        assert_eq!(mem_available("MemTotal: 1 kB\n"), None);
+        assert_eq!(mem_available("MemAvailable: many kB\n"), None);
+        if std::path::Path::new("/proc/meminfo").exists() {
             assert!(memory_available().is_some_and(|b| b > 0));
         }
     }

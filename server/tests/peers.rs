@@ -360,9 +360,14 @@ async fn misses_of_distinct_ids_ask_the_peers_at_most_peer_fills_at_a_time() {
 async fn a_synthesize_whose_fill_is_shed_is_unavailable_and_synthesises_nothing() {
     let tmp = temp_dir();
     let s = replica_with_a_silent_peer(&tmp.path().join("a"), "2000").await;
+    // Connected first, so that the spacing is the requests' own.
+    let mut clients = Vec::new();
+    for _ in 0..4 {
+        clients.push(s.client().await);
+    }
+    let mut synthesize = clients.pop().unwrap();
     let mut misses = Vec::new();
-    for k in 0..3u8 {
-        let mut c = s.client().await;
+    for (k, mut c) in (0..3u8).zip(clients) {
         misses.push(tokio::spawn(async move {
             let id = format!("{:02x}", 0xa0 + k).repeat(32);
             c.get_gain_set(pb::GetGainSetRequest { id }).await
@@ -370,9 +375,7 @@ async fn a_synthesize_whose_fill_is_shed_is_unavailable_and_synthesises_nothing(
         tokio::time::sleep(Duration::from_millis(300)).await;
     }
     let t0 = Instant::now();
-    let e = s
-        .client()
-        .await
+    let e = synthesize
         .synthesize(cheap_request())
         .await
         .expect_err("shed");
