@@ -533,7 +533,6 @@ def solve(model: Model, tau1: float, mode: str, wind: float | None = None, jerk:
     out = {
         "status": prob.status if prob.status is not None else "solver_error",
         "solverStatus": _LAST_SOLVE.get("status"),
-        "clarabelStatus": _LAST_SOLVE.get("status") if SOLVER == "clarabel" else None,
         "iterations": _LAST_SOLVE.get("iterations"),
         "solverResidual": _LAST_SOLVE.get("residual"),
         "tau1": tau1,

@@ -204,10 +204,10 @@ async fn serve_announced(
         config.peer_self.as_deref(),
         config.peer_timeout(),
         config.peer_copies,
+        config.peer_fills,
         token.as_deref(),
     )
-    .map_err(ServerError::Config)?
-    .map(|p| p.with_fill_limit(config.peer_fills));
+    .map_err(ServerError::Config)?;
     let core = Core::with_peers(
         store_rx,
         config.max_concurrent_syntheses(),

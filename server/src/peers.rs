@@ -175,12 +175,14 @@ enum Reply {
 
 impl Peers {
     /// The peers `urls` (none: `Ok(None)`, no peer fill), skipping `own`; each asked within `timeout`
-    /// with the bearer token `auth_token`; `copies` of each synthesis made on as many peers.
+    /// with the bearer token `auth_token`; `copies` of each synthesis made on as many peers; at most
+    /// `fills` fills at once (`--peer-fills`; at least 1).
     pub fn new(
         urls: &[String],
         own: Option<&str>,
         timeout: Duration,
         copies: usize,
+        fills: usize,
         auth_token: Option<&str>,
     ) -> Result<Option<Self>, String> {
         let targets = urls
@@ -209,14 +211,8 @@ impl Peers {
             copies,
             auth,
             channels: Mutex::new(HashMap::new()),
-            fill_slots: Semaphore::new(DEFAULT_FILLS),
+            fill_slots: Semaphore::new(fills.max(1)),
         }))
-    }
-
-    /// At most `fills` fills at once (`--peer-fills`; at least 1).
-    pub fn with_fill_limit(mut self, fills: usize) -> Self {
-        self.fill_slots = Semaphore::new(fills.max(1));
-        self
     }
 
     /// Every address of every peer, resolved now (all names at once, each within the peer timeout),
@@ -367,9 +363,6 @@ impl Peers {
     }
 }
 
-/// `--peer-fills` unless set.
-pub const DEFAULT_FILLS: usize = crate::config::defaults::PEER_FILLS;
-
 /// A copy's time, in peer timeouts: the peer's wait for one of its fill slots, its own fill (its peers,
 /// within one timeout each), its check and its store.
 pub const COPY_TIMEOUT_FACTOR: u32 = FILL_WAIT_FACTOR + 6;
@@ -389,8 +382,8 @@ mod tests {
     #[test]
     fn peer_urls_are_checked_by_flag() {
         let t = Duration::from_millis(100);
-        assert!(Peers::new(&[], None, t, 1, None).unwrap().is_none());
-        assert!(Peers::new(&["".into()], None, t, 1, None)
+        assert!(Peers::new(&[], None, t, 1, 1, None).unwrap().is_none());
+        assert!(Peers::new(&["".into()], None, t, 1, 1, None)
             .unwrap()
             .is_none());
         let p = Peers::new(
@@ -398,6 +391,7 @@ mod tests {
             Some("replica1:50051"),
             t,
             1,
+            16,
             Some("tok"),
         )
         .unwrap()
@@ -409,10 +403,10 @@ mod tests {
             ("https://replica1:50051", "expected http://"),
             ("http://replica1", "no port"),
         ] {
-            let e = Peers::new(&[bad.into()], None, t, 1, None).unwrap_err();
+            let e = Peers::new(&[bad.into()], None, t, 1, 1, None).unwrap_err();
             assert!(e.starts_with("--peers ") && e.contains(what), "{bad}: {e}");
         }
-        let e = Peers::new(&["http://a:1".into()], Some("http://b"), t, 1, None).unwrap_err();
+        let e = Peers::new(&["http://a:1".into()], Some("http://b"), t, 1, 1, None).unwrap_err();
         assert!(e.starts_with("--peer-self"), "{e}");
     }
 
